@@ -1,0 +1,113 @@
+"""Command line: ``warp-fvm run SCENE [--device D] [--out DIR] [--set KEY=VALUE]...``.
+
+Exit codes: 0 success; 2 invalid input (one ``error:`` line naming file, key and value);
+3 the simulation failed (non-finite state or inverted triangle; frames so far are kept);
+130 interrupted (SIGINT or SIGTERM; frames so far are kept).
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from pathlib import Path
+
+from .errors import SceneError
+
+EXIT_OK, EXIT_INPUT, EXIT_FAILED, EXIT_INTERRUPTED = 0, 2, 3, 130
+
+
+def _parser() -> argparse.ArgumentParser:
+    from .scene import DEFAULT_SCENE
+
+    parser = argparse.ArgumentParser(
+        prog="warp-fvm",
+        description="Dynamic hyperelastic solids in 2D: vertex-centred finite volumes on "
+                    "triangle meshes, Saint Venant-Kirchhoff, NVIDIA Warp kernels.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    run = sub.add_parser("run", help="simulate a scene and write USD + CSV outputs",
+                         description="Simulate a scene; write DIR/<name>.usd and DIR/series.csv "
+                                     "and print a summary.")
+    run.add_argument("scene", nargs="?", default=DEFAULT_SCENE,
+                     help=f"scene file, or the name of a built-in scene (default: {DEFAULT_SCENE})")
+    run.add_argument("--device", default="cpu", help="Warp device: cpu, cuda or cuda:N "
+                                                     "(default: cpu)")
+    run.add_argument("--out", type=Path, default=None, help="output folder (default: out/<name>)")
+    run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a scene key by dotted path, the value parsed as TOML "
+                          "(e.g. --set material.young=1.5e5 --set mesh.cells=[28,8]); repeatable")
+    run.add_argument("--no-usd", action="store_true", help="write series.csv only")
+    run.add_argument("--no-graph", action="store_true",
+                     help="launch kernels one by one instead of replaying a captured CUDA graph")
+    sub.add_parser("scenes", help="list the built-in scenes")
+    return parser
+
+
+def _device(name: str):
+    import warp as wp
+
+    quiet_warp()
+    wp.init()
+    try:
+        return wp.get_device(name)
+    except (RuntimeError, ValueError):
+        names = ", ".join(d.alias for d in wp.get_devices())
+        raise SceneError(f"device not available (available: {names})", "--device", None,
+                         name) from None
+
+
+def quiet_warp() -> None:
+    """Keep Warp's banner and module-load lines off the console (warnings still show)."""
+    import warp as wp
+
+    if hasattr(wp, "LOG_WARNING"):
+        wp.config.log_level = wp.LOG_WARNING
+    else:  # Warp before 1.19
+        wp.config.quiet = True
+
+
+def _interrupt(signum, _frame):
+    raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
+def cmd_run(args) -> int:
+    from .runner import run_scene
+    from .scene import load_scene
+
+    scene = load_scene(args.scene, args.overrides)
+    device = _device(args.device)
+    out = args.out if args.out is not None else Path("out") / scene.name
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        result = run_scene(scene, device, out, usd=not args.no_usd,
+                           use_graph=False if args.no_graph else None)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    print(result.summary())
+    if result.failure is not None:
+        print(f"error: {scene.source}: simulation failed at {result.failure}", file=sys.stderr)
+        return EXIT_FAILED
+    if result.interrupted:
+        print(f"interrupted at step {result.steps}; frames so far are saved", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return EXIT_OK
+
+
+def cmd_scenes(_args) -> int:
+    from .scene import BUILTIN_DIR, builtin_scenes
+
+    for name in builtin_scenes():
+        print(f"{name:28s} {BUILTIN_DIR / (name + '.toml')}")
+    return EXIT_OK
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return {"run": cmd_run, "scenes": cmd_scenes}[args.command](args)
+    except SceneError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED

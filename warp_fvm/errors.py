@@ -1,0 +1,54 @@
+"""Exceptions that the CLI turns into exit codes.
+
+``SceneError`` (exit 2): the input is invalid; nothing was simulated or written.
+``SimulationFailure`` (exit 3): the simulation broke down (non-finite state, inverted triangle);
+every frame up to the failure has been written.
+"""
+
+import json
+
+
+_NO_VALUE = object()
+
+
+def format_value(value) -> str:
+    """A TOML-like rendering of a scene value for error messages."""
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(format_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k} = {format_value(v)}" for k, v in value.items()) + "}"
+    return str(value)
+
+
+class SceneError(ValueError):
+    """Invalid scene, mesh or command-line input.
+
+    ``str(err)`` is one line: ``SOURCE: KEY = VALUE: MESSAGE`` (parts that are unknown are left out).
+    """
+
+    def __init__(self, message: str, source: str | None = None, key: str | None = None,
+                 value=_NO_VALUE):
+        self.source = source
+        self.key = key
+        where = key or ""
+        if value is not _NO_VALUE:
+            shown = format_value(value)
+            if len(shown) > 60:
+                shown = shown[:57] + "..."
+            where = f"{where} = {shown}" if where else shown
+        prefix = ": ".join(p for p in (source, where) if p)
+        message = " ".join(message.split())  # always one line
+        super().__init__(f"{prefix}: {message}" if prefix else message)
+
+
+class SimulationFailure(RuntimeError):
+    """The state became invalid at an output frame. ``str(err)`` names step, time and element."""
+
+    def __init__(self, message: str, step: int, time: float):
+        self.step = step
+        self.time = time
+        super().__init__(f"step {step}, t = {time:.6g} s: {message}")

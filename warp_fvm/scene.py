@@ -1,0 +1,222 @@
+"""Scene files: TOML → a validated, immutable ``Scene``.
+
+A section that is absent switches its physics off: no ``[gravity]`` means no gravity, no
+``[[fixed]]`` a free body, no ``[[traction]]`` no loads. Unknown keys are errors. See README.md
+for the schema.
+"""
+
+from __future__ import annotations
+
+import copy
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import mesh as meshlib
+from .errors import SceneError
+from .material import MODELS, PLANES
+from .schema import Table, apply_override
+
+PRECISIONS = ("float32", "float64")
+SHAPES = ("rectangle", "triangles")
+BUILTIN_DIR = Path(__file__).resolve().parent / "scenes"
+DEFAULT_SCENE = "cantilever_gravity"
+
+
+@dataclass(frozen=True)
+class Material:
+    model: str  # constitutive law, "stvk"
+    young: float  # Young's modulus [Pa]
+    poisson: float  # Poisson's ratio [-]
+    density: float  # ρ [kg/m³], unit thickness
+    plane: str  # "strain" or "stress"
+
+
+@dataclass(frozen=True)
+class Time:
+    dt: float  # step [s]
+    duration: float  # simulated time [s]
+    output_every: int  # steps per output frame
+
+    @property
+    def steps(self) -> int:
+        """Number of steps: duration / dt rounded to the nearest integer (at least 1)."""
+        return max(1, int(round(self.duration / self.dt)))
+
+
+@dataclass(frozen=True)
+class Traction:
+    side: str  # boundary set name
+    value: tuple[float, float]  # traction t [Pa] = force per unit edge length (unit thickness)
+    start: float  # active from [s]
+    stop: float  # active until (exclusive) [s]; inf = forever
+
+
+@dataclass(frozen=True)
+class Scene:
+    name: str
+    source: str  # file the scene came from (for messages)
+    precision: str
+    mesh: meshlib.TriMesh
+    origin: tuple[float, float]  # reference point of the initial stretch [m]
+    material: Material
+    time: Time
+    gravity: tuple[float, float] | None  # acceleration [m/s²]; None: off
+    fixed: tuple[str, ...]  # side names whose vertices are fixed
+    tractions: tuple[Traction, ...]
+    stretch: tuple[float, float]  # initial x = origin + stretch (X − origin)
+    velocity: tuple[float, float]  # initial velocity [m/s]
+    probe: tuple[float, float]  # material point whose nearest vertex is tracked [m]
+    raw: dict = field(repr=False, compare=False, default_factory=dict)
+
+
+def _read_mesh(t: Table) -> tuple[meshlib.TriMesh, tuple[float, float]]:
+    shape = t.choice("shape", SHAPES, "rectangle")
+    if shape == "rectangle":
+        length = t.number("length", gt=0)
+        height = t.number("height", gt=0)
+        origin = t.numbers("origin", 2, [0.0, 0.0])
+        cells = t.numbers("cells", 2, integer=True, ge=1)
+        diagonal = t.choice("diagonal", meshlib.DIAGONALS, "right")
+        t.finish()
+        return meshlib.rectangle(length, height, origin, cells, diagonal), origin
+    vertices = t.raw("vertices")
+    triangles = t.raw("triangles")
+    sides = t.table("sides") or Table({}, t.key("sides"), t.source)
+    sets = {}
+    for name in sides.data:
+        v = sides.raw(name)
+        if not isinstance(v, list) or not all(isinstance(i, int) and not isinstance(i, bool)
+                                              for i in v):
+            raise sides.error(name, "must be a list of vertex indices", v)
+        sets[name] = v
+    t.finish()
+    mesh = meshlib.build_mesh(vertices, triangles, None, t.source, t.path)
+    for name, v in sets.items():
+        if name == "boundary":
+            raise sides.error(name, "'boundary' is reserved for all boundary edges", v)
+        if any(i < 0 or i >= mesh.vertex_count for i in v):
+            raise sides.error(name, f"indices must be in [0, {mesh.vertex_count - 1}]", v)
+    mesh = meshlib.build_mesh(mesh.vertices, mesh.triangles, sets, t.source, t.path)
+    return mesh, tuple(float(c) for c in mesh.vertices.min(axis=0))
+
+
+def _side(t: Table, mesh: meshlib.TriMesh) -> str:
+    name = t.string("side")
+    if name not in mesh.sides:
+        hint = f"; known sides: {', '.join(sorted(mesh.sides))}"
+        raise t.error("side", f"no such side{hint}", name)
+    if len(mesh.sides[name]) == 0:
+        raise t.error("side", "this set has no edge on the mesh boundary", name)
+    return name
+
+
+def parse_scene(data: dict, source: str = "<scene>", default_name: str = "scene") -> Scene:
+    """Validate a scene given as a dict (as parsed from TOML)."""
+    raw = copy.deepcopy(data)
+    root = Table(data, "", source)
+    name = root.string("name", default_name)
+    if not re.fullmatch(r"[A-Za-z0-9_.-]+", name):
+        raise root.error("name", "may hold only letters, digits, '_', '.' and '-'", name)
+    precision = root.choice("precision", PRECISIONS, "float32")
+    try:
+        mesh, origin = _read_mesh(root.table("mesh", required=True))
+    except ValueError as exc:
+        if isinstance(exc, SceneError):
+            raise
+        raise SceneError(str(exc), source, "mesh") from None
+
+    m = root.table("material", required=True)
+    material = Material(
+        model=m.choice("model", MODELS, "stvk"),
+        young=m.number("young", gt=0),
+        poisson=m.number("poisson", gt=-1, lt=0.5),
+        density=m.number("density", gt=0),
+        plane=m.choice("plane", PLANES, "strain"),
+    )
+    m.finish()
+
+    t = root.table("time", required=True)
+    time = Time(t.number("dt", gt=0), t.number("duration", gt=0),
+                t.integer("output_every", 10, ge=1))
+    t.finish()
+    if time.duration < time.dt:
+        raise t.error("duration", f"is shorter than one step (dt = {time.dt})", time.duration)
+
+    gravity = None
+    g = root.table("gravity")
+    if g is not None:
+        gravity = g.numbers("acceleration", 2)
+        g.finish()
+
+    fixed = []
+    for f in root.tables("fixed"):
+        fixed.append(_side(f, mesh))
+        f.finish()
+
+    tractions = []
+    for tr in root.tables("traction"):
+        side = _side(tr, mesh)
+        value = tr.numbers("value", 2)
+        start = tr.number("start", 0.0, ge=0)
+        stop = tr.number("stop", float("inf"), gt=start) if "stop" in tr.data else float("inf")
+        tr.used.add("stop")
+        tr.finish()
+        tractions.append(Traction(side, value, start, stop))
+
+    init = root.table("initial") or Table({}, "initial", source)
+    stretch = init.numbers("stretch", 2, [1.0, 1.0], gt=0)
+    velocity = init.numbers("velocity", 2, [0.0, 0.0])
+    origin = init.numbers("origin", 2, list(origin))
+    init.finish()
+
+    lo, hi = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
+    probe = (float(hi[0]), float(0.5 * (lo[1] + hi[1])))  # default: middle of the far end
+    p = root.table("probe")
+    if p is not None:
+        probe = p.numbers("point", 2)
+        p.finish()
+    root.finish()
+    return Scene(name, source, precision, mesh, origin, material, time, gravity, tuple(fixed),
+                 tuple(tractions), stretch, velocity, probe, raw)
+
+
+def resolve_scene_path(spec: str | Path) -> Path:
+    """A scene file path, or the name of a built-in scene (``cantilever_gravity``)."""
+    path = Path(spec)
+    if path.exists() or path.suffix:
+        return path
+    builtin = BUILTIN_DIR / f"{spec}.toml"
+    return builtin if builtin.exists() else path
+
+
+def builtin_scenes() -> list[str]:
+    return sorted(p.stem for p in BUILTIN_DIR.glob("*.toml"))
+
+
+def load_scene(path: str | Path, overrides=()) -> Scene:
+    """Read, override (``KEY=VALUE`` strings) and validate a scene file."""
+    path = resolve_scene_path(path)
+    source = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise SceneError(f"no such scene file (built-in scenes: {', '.join(builtin_scenes())})",
+                         source) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SceneError(f"cannot read scene file: {exc}", source) from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"invalid TOML: {exc}", source) from None
+    for assignment in overrides:
+        apply_override(data, assignment)
+    return parse_scene(data, source, default_name=path.stem)
+
+
+def material_points_nearest(mesh: meshlib.TriMesh, point) -> int:
+    """Index of the vertex nearest ``point`` in material coordinates."""
+    return int(np.argmin(np.sum((mesh.vertices - np.asarray(point)) ** 2, axis=1)))

@@ -1,0 +1,145 @@
+"""``Simulation``: a model, its state, the integrator, graph replay and per-frame diagnostics.
+
+Diagnostics at a frame (all [J] unless noted), with x0 the positions at t = 0:
+
+    kinetic        K = ½ Σ_i M_i |v_i|²
+    elastic        U = Σ_e Ψ(E^e) A_e
+    gravity        G = −Σ_i M_i g · (x_i − x0_i)           (potential relative to the start)
+    external_work  W = Σ_steps Δt Σ_i f_ext,i · v_i^{n+1}  (work of the tractions so far)
+    total          K + U + G − W                            (conserved by the exact dynamics)
+    min_det_f      min_e det F^e [-]
+    probe_ux/uy    x_p − X_p of the probe vertex [m]
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import warp as wp
+
+from .errors import SimulationFailure
+from .integrator import INTEGRATORS
+from .model import Model
+from .scene import Scene
+
+SERIES_COLUMNS = ("step", "time", "kinetic", "elastic", "gravity", "external_work", "total",
+                  "min_det_f", "probe_ux", "probe_uy")
+
+
+@dataclass(frozen=True)
+class Frame:
+    """Diagnostics of one output frame (see the module docstring)."""
+
+    step: int
+    time: float
+    kinetic: float
+    elastic: float
+    gravity: float
+    external_work: float
+    total: float
+    min_det_f: float
+    probe_ux: float
+    probe_uy: float
+
+    def row(self) -> tuple:
+        return tuple(asdict(self)[c] for c in SERIES_COLUMNS)
+
+
+class Simulation:
+    """Run a scene on a device.
+
+    use_graph: capture the steps of one output frame in a graph and replay it (default: on CUDA).
+    """
+
+    def __init__(self, scene: Scene, device=None, integrator: str = "symplectic_euler",
+                 use_graph: bool | None = None):
+        self.scene = scene
+        self.model = Model(scene, device)
+        self.device = self.model.device
+        self.integrator = INTEGRATORS[integrator]()
+        self.state = self.model.state()
+        self.x0 = wp.clone(self.state.x)
+        self.dt = scene.time.dt
+        self.step_count = 0
+        self.use_graph = self.device.is_cuda if use_graph is None else use_graph
+        self._graphs: dict[int, object] = {}
+        m, dev, scalar = self.model, self.device, self.model.wp_scalar
+        self._sums = wp.zeros(3, dtype=wp.float64, device=dev)
+        self._min_det = wp.zeros(1, dtype=scalar, device=dev)
+        self.energy_density = wp.zeros(m.triangle_count, dtype=scalar, device=dev)
+        self.det_f = wp.zeros(m.triangle_count, dtype=scalar, device=dev)
+
+    @property
+    def time(self) -> float:
+        return self.step_count * self.dt
+
+    @property
+    def total_steps(self) -> int:
+        return self.scene.time.steps
+
+    # -- stepping ------------------------------------------------------------------------------
+    def _launch_steps(self, n: int) -> None:
+        for _ in range(n):
+            self.integrator.step(self.model, self.state, self.state, self.dt)
+
+    def step(self, n: int = 1) -> None:
+        """Advance n steps (replaying a captured graph of n steps when graphs are on)."""
+        if n <= 0:
+            return
+        if self.use_graph:
+            graph = self._graphs.get(n)
+            if graph is None:
+                with wp.ScopedCapture(device=self.device) as capture:
+                    self._launch_steps(n)
+                graph = self._graphs[n] = capture.graph
+            wp.capture_launch(graph)
+        else:
+            self._launch_steps(n)
+        self.step_count += n
+
+    # -- reading state -------------------------------------------------------------------------
+    def positions(self) -> np.ndarray:
+        """Positions x [m], float64, shape [vertex_count, 2]."""
+        return self.state.x.numpy().astype(np.float64)
+
+    def velocities(self) -> np.ndarray:
+        """Velocities v [m/s], float64, shape [vertex_count, 2]."""
+        return self.state.v.numpy().astype(np.float64)
+
+    def energy_densities(self) -> np.ndarray:
+        """Ψ per triangle at the last ``diagnostics()`` [J/m²], shape [triangle_count]."""
+        return self.energy_density.numpy().astype(np.float64)
+
+    def diagnostics(self) -> Frame:
+        m, k, dev = self.model, self.model.k, self.device
+        self._sums.zero_()
+        self._min_det.fill_(np.inf)
+        wp.launch(k.element_diagnostics, m.triangle_count,
+                  inputs=[m.elements, self.state.x, self.energy_density, self.det_f, self._sums,
+                          self._min_det], device=dev)
+        wp.launch(k.node_diagnostics, m.vertex_count,
+                  inputs=[m.nodes, self.state.x, self.state.v, self.x0, self._sums], device=dev)
+        kinetic, elastic, gravity = (float(s) for s in self._sums.numpy())
+        work = float(m.loads.work.numpy()[0])
+        probe = self.state.x[m.probe: m.probe + 1].numpy()[0].astype(np.float64)
+        u = probe - m.rest[m.probe]
+        return Frame(self.step_count, self.time, kinetic, elastic, gravity, work,
+                     kinetic + elastic + gravity - work, float(self._min_det.numpy()[0]),
+                     float(u[0]), float(u[1]))
+
+    def check(self, frame: Frame) -> None:
+        """Raise ``SimulationFailure`` for a non-finite state or an inverted triangle."""
+        values = np.array(frame.row(), dtype=np.float64)
+        if not np.isfinite(values).all():
+            x, v = self.positions(), self.velocities()
+            bad = np.flatnonzero(~(np.isfinite(x).all(axis=1) & np.isfinite(v).all(axis=1)))
+            where = f"vertex {bad[0]} has x = {x[bad[0]].tolist()}, v = {v[bad[0]].tolist()}" \
+                if bad.size else "energies are not finite"
+            raise SimulationFailure(f"non-finite state: {where}", frame.step, frame.time)
+        if frame.min_det_f <= 0.0:
+            det = self.det_f.numpy()
+            e = int(np.argmin(det))
+            tri = self.model.scene.mesh.triangles[e].tolist()
+            raise SimulationFailure(f"triangle {e} {tri} inverted: det F = {det[e]:.4g} <= 0",
+                                    frame.step, frame.time)
