@@ -40,6 +40,10 @@ class Table:
         if name in self.data:
             return self.data[name]
         if default is REQUIRED:
+            typo = difflib.get_close_matches(name, [k for k in self.data if k not in self.used], 1)
+            if typo:
+                raise SceneError(f"unknown key (did you mean '{name}'?)", self.source,
+                                 self.key(typo[0]))
             raise SceneError("required key is missing", self.source, self.key(name))
         return default
 
