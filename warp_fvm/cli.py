@@ -38,7 +38,7 @@ def _parser() -> argparse.ArgumentParser:
                           "(e.g. --set material.young=1.5e5 --set mesh.cells=[28,8]); repeatable")
     run.add_argument("--no-usd", action="store_true", help="write series.csv only")
     run.add_argument("--no-graph", action="store_true",
-                     help="launch kernels one by one instead of replaying a captured CUDA graph")
+                     help="launch kernels one by one instead of replaying a captured graph")
     sub.add_parser("scenes", help="list the built-in scenes")
     return parser
 
