@@ -8,6 +8,7 @@ Exit codes: 0 success; 2 invalid input (one ``error:`` line naming file, key and
 from __future__ import annotations
 
 import argparse
+import logging
 import signal
 import sys
 from pathlib import Path
@@ -15,6 +16,13 @@ from pathlib import Path
 from .errors import SceneError
 
 EXIT_OK, EXIT_INPUT, EXIT_FAILED, EXIT_INTERRUPTED = 0, 2, 3, 130
+
+
+def _add_device_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--device", default="cpu", help="Warp device: cpu, cuda or cuda:N "
+                                                   "(default: cpu)")
+    p.add_argument("--no-graph", action="store_true",
+                   help="launch kernels one by one instead of replaying a captured graph")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -30,17 +38,35 @@ def _parser() -> argparse.ArgumentParser:
                                      "and print a summary.")
     run.add_argument("scene", nargs="?", default=DEFAULT_SCENE,
                      help=f"scene file, or the name of a built-in scene (default: {DEFAULT_SCENE})")
-    run.add_argument("--device", default="cpu", help="Warp device: cpu, cuda or cuda:N "
-                                                     "(default: cpu)")
+    _add_device_flags(run)
     run.add_argument("--out", type=Path, default=None, help="output folder (default: out/<name>)")
     run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a scene key by dotted path, the value parsed as TOML "
                           "(e.g. --set material.young=1.5e5 --set mesh.cells=[28,8]); repeatable")
     run.add_argument("--no-usd", action="store_true", help="write series.csv only")
-    run.add_argument("--no-graph", action="store_true",
-                     help="launch kernels one by one instead of replaying a captured graph")
+    run.add_argument("--checkpoint-every", type=int, default=None, metavar="N",
+                     help="save the full state every N output frames (and on interruption), "
+                          "so that 'warp-fvm resume DIR' can continue the run")
+    run.add_argument("--deterministic", action="store_true",
+                     help="bit-exact repeats on CUDA (Warp's deterministic atomics; slower). "
+                          "CPU runs are deterministic anyway")
+    resume = sub.add_parser("resume", help="continue a run from its last checkpoint",
+                            description="Continue the run in DIR (started with "
+                                        "--checkpoint-every) from its last checkpoint.")
+    resume.add_argument("dir", type=Path, help="the run's output folder")
+    _add_device_flags(resume)
     sub.add_parser("scenes", help="list the built-in scenes")
     return parser
+
+
+def quiet_warp() -> None:
+    """Keep Warp's banner and module-load lines off the console (warnings still show)."""
+    import warp as wp
+
+    if hasattr(wp, "LOG_WARNING"):
+        wp.config.log_level = wp.LOG_WARNING
+    else:  # Warp before 1.19
+        wp.config.quiet = True
 
 
 def _device(name: str):
@@ -56,41 +82,66 @@ def _device(name: str):
                          name) from None
 
 
-def quiet_warp() -> None:
-    """Keep Warp's banner and module-load lines off the console (warnings still show)."""
-    import warp as wp
+class _StopFlag:
+    """SIGINT/SIGTERM ask the run to stop after the frame in progress; a second one stops now."""
 
-    if hasattr(wp, "LOG_WARNING"):
-        wp.config.log_level = wp.LOG_WARNING
-    else:  # Warp before 1.19
-        wp.config.quiet = True
+    def __init__(self):
+        self.signal = None
+
+    def __call__(self) -> bool:
+        return self.signal is not None
+
+    def handle(self, signum, _frame):
+        if self.signal is not None:
+            raise KeyboardInterrupt
+        self.signal = signal.Signals(signum).name
+
+    def __enter__(self):
+        self._previous = {s: signal.signal(s, self.handle) for s in (signal.SIGINT, signal.SIGTERM)}
+        return self
+
+    def __exit__(self, *exc):
+        for s, handler in self._previous.items():
+            signal.signal(s, handler)
 
 
-def _interrupt(signum, _frame):
-    raise KeyboardInterrupt(signal.Signals(signum).name)
+def _report(result, source: str) -> int:
+    print(result.summary())
+    if result.failure is not None:
+        print(f"error: {source}: simulation failed at {result.failure}", file=sys.stderr)
+        return EXIT_FAILED
+    if result.interrupted:
+        print(f"interrupted at step {result.steps}; every completed frame is saved",
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return EXIT_OK
 
 
 def cmd_run(args) -> int:
     from .runner import run_scene
     from .scene import load_scene
 
+    if args.checkpoint_every is not None and args.checkpoint_every < 1:
+        raise SceneError("must be >= 1", "--checkpoint-every", None, args.checkpoint_every)
     scene = load_scene(args.scene, args.overrides)
     device = _device(args.device)
     out = args.out if args.out is not None else Path("out") / scene.name
-    previous = signal.signal(signal.SIGTERM, _interrupt)
-    try:
+    with _StopFlag() as stop:
         result = run_scene(scene, device, out, usd=not args.no_usd,
-                           use_graph=False if args.no_graph else None)
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-    print(result.summary())
-    if result.failure is not None:
-        print(f"error: {scene.source}: simulation failed at {result.failure}", file=sys.stderr)
-        return EXIT_FAILED
-    if result.interrupted:
-        print(f"interrupted at step {result.steps}; frames so far are saved", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    return EXIT_OK
+                           use_graph=False if args.no_graph else None,
+                           checkpoint_every=args.checkpoint_every, should_stop=stop,
+                           deterministic=args.deterministic)
+    return _report(result, scene.source)
+
+
+def cmd_resume(args) -> int:
+    from .runner import resume_run
+
+    device = _device(args.device)
+    with _StopFlag() as stop:
+        result = resume_run(args.dir, device, use_graph=False if args.no_graph else None,
+                            should_stop=stop)
+    return _report(result, str(args.dir))
 
 
 def cmd_scenes(_args) -> int:
@@ -101,10 +152,21 @@ def cmd_scenes(_args) -> int:
     return EXIT_OK
 
 
+class _StderrHandler(logging.Handler):
+    """``warning: message`` lines on the current sys.stderr."""
+
+    def emit(self, record):
+        print(f"{record.levelname.lower()}: {record.getMessage()}", file=sys.stderr)
+
+
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
+    logger = logging.getLogger("warp_fvm")
+    if not any(isinstance(h, _StderrHandler) for h in logger.handlers):
+        logger.addHandler(_StderrHandler(logging.INFO))
+        logger.propagate = False
     try:
-        return {"run": cmd_run, "scenes": cmd_scenes}[args.command](args)
+        return {"run": cmd_run, "resume": cmd_resume, "scenes": cmd_scenes}[args.command](args)
     except SceneError as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_INPUT

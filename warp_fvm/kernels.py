@@ -10,7 +10,10 @@ with M_i = ρ A_i. Fixed (Dirichlet) vertices have 1/M_i = 0 and no gravity, so 
 Traction loads (force per edge t·l, half to each end vertex, precomputed) act while
 start ≤ t < stop, with t = clock·Δt read on the device so that a captured graph replays correctly.
 
-``make_kernels(scalar, model)`` builds the structs and kernels for one precision and material.
+``make_kernels(scalar, model, deterministic)`` builds the structs and kernels for one precision
+and material. On CUDA, atomic accumulation order varies from run to run, so float sums differ in
+the last bits; ``deterministic=True`` compiles the kernels in Warp's RUN_TO_RUN deterministic mode
+(bit-exact repeats on the same GPU architecture). The CPU is deterministic either way.
 """
 
 
@@ -23,7 +26,8 @@ from .material import material_funcs
 
 
 @functools.cache
-def make_kernels(scalar, model: str = "stvk") -> SimpleNamespace:
+def make_kernels(scalar, model: str = "stvk", deterministic: bool = False) -> SimpleNamespace:
+    options = {"deterministic": wp.DeterministicMode.RUN_TO_RUN} if deterministic else {}
     vec2 = wp.types.vector(2, scalar)
     mat22 = wp.types.matrix((2, 2), scalar)
     law = material_funcs(scalar, model)
@@ -67,7 +71,7 @@ def make_kernels(scalar, model: str = "stvk") -> SimpleNamespace:
         D = wp.matrix_from_cols(x[t[1]] - xi, x[t[2]] - xi)
         return D @ e.dm_inv[tid]
 
-    @wp.kernel(module="unique")
+    @wp.kernel(module="unique", module_options=options)
     def elastic_forces(e: Elements, x: wp.array(dtype=vec2), f: wp.array(dtype=vec2)):
         """f_j += P g_j, f_k += P g_k, f_i += −(P g_j + P g_k), accumulated atomically."""
         tid = wp.tid()
@@ -80,7 +84,7 @@ def make_kernels(scalar, model: str = "stvk") -> SimpleNamespace:
         wp.atomic_add(f, t[1], fj)
         wp.atomic_add(f, t[2], fk)
 
-    @wp.kernel(module="unique")
+    @wp.kernel(module="unique", module_options=options)
     def apply_tractions(loads: Loads, dt: scalar):
         """f_ext[v] += force of each entry whose group is active at t = clock Δt."""
         k = wp.tid()
@@ -89,7 +93,7 @@ def make_kernels(scalar, model: str = "stvk") -> SimpleNamespace:
         if t >= w[0] and t < w[1]:
             wp.atomic_add(loads.f_ext, loads.vertex[k], loads.force[k])
 
-    @wp.kernel(module="unique")
+    @wp.kernel(module="unique", module_options=options)
     def symplectic_euler(nodes: Nodes, loads: Loads, dt: scalar, x: wp.array(dtype=vec2),
                          v: wp.array(dtype=vec2), f: wp.array(dtype=vec2),
                          x_out: wp.array(dtype=vec2), v_out: wp.array(dtype=vec2)):
@@ -117,7 +121,7 @@ def make_kernels(scalar, model: str = "stvk") -> SimpleNamespace:
         if i == 0:
             loads.clock[0] = loads.clock[0] + 1
 
-    @wp.kernel(module="unique")
+    @wp.kernel(module="unique", module_options=options)
     def element_diagnostics(e: Elements, x: wp.array(dtype=vec2),
                             energy_density: wp.array(dtype=scalar), det: wp.array(dtype=scalar),
                             sums: wp.array(dtype=wp.float64), min_det: wp.array(dtype=scalar)):
@@ -131,7 +135,7 @@ def make_kernels(scalar, model: str = "stvk") -> SimpleNamespace:
         wp.atomic_add(sums, 1, wp.float64(psi * e.area[tid]))
         wp.atomic_min(min_det, 0, J)
 
-    @wp.kernel(module="unique")
+    @wp.kernel(module="unique", module_options=options)
     def node_diagnostics(nodes: Nodes, x: wp.array(dtype=vec2), v: wp.array(dtype=vec2),
                          x0: wp.array(dtype=vec2), sums: wp.array(dtype=wp.float64)):
         """sums[0] += ½ M |v|² (kinetic), sums[2] += −M g · (x − x0) (gravity potential)."""

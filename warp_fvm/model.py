@@ -6,11 +6,13 @@ uploads it once, in the scene's precision.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 import warp as wp
 
+from . import stability
 from .geometry import DualGeometry, dual_geometry
 from .kernels import make_kernels
 from .material import lame
@@ -36,11 +38,11 @@ class Model:
     ``fixed_mask`` shape [vertex_count], ``probe`` (vertex index).
     """
 
-    def __init__(self, scene: Scene, device=None):
+    def __init__(self, scene: Scene, device=None, deterministic: bool = False):
         self.scene = scene
         self.device = wp.get_device(device)
         self.wp_scalar, self.np_scalar = SCALARS[scene.precision]
-        self.k = make_kernels(self.wp_scalar, scene.material.model)
+        self.k = make_kernels(self.wp_scalar, scene.material.model, deterministic)
         mesh = scene.mesh
         self.vertex_count, self.triangle_count = mesh.vertex_count, mesh.triangle_count
         self.geometry: DualGeometry = dual_geometry(mesh)
@@ -118,6 +120,26 @@ class Model:
         loads.clock = wp.zeros(1, dtype=wp.int32, device=self.device)
         loads.active = wp.int32(1 if active else 0)
         return loads
+
+    # -- stability -----------------------------------------------------------------------------
+    POWER_ITERATION_MAX_TRIANGLES = 500_000
+
+    @functools.cached_property
+    def omega_max(self) -> float:
+        """Largest eigenfrequency of M⁻¹K at rest over the free vertices [rad/s].
+
+        Power iteration (accurate) up to ``POWER_ITERATION_MAX_TRIANGLES``, the element bound
+        (an upper bound, so a conservative step) beyond.
+        """
+        if self.triangle_count <= self.POWER_ITERATION_MAX_TRIANGLES:
+            return stability.omega_max(self.geometry, self.scene.mesh.triangles, self.lam, self.mu,
+                                       self.mass, ~self.fixed_mask)
+        return stability.element_bound(self.geometry, self.lam, self.mu,
+                                       self.scene.material.density)
+
+    def critical_dt(self, method: str = "symplectic_euler") -> float:
+        """Predicted largest stable explicit step [s] (2/ω_max for symplectic Euler)."""
+        return stability.critical_dt(self.omega_max, method)
 
     # -- states --------------------------------------------------------------------------------
     def initial_positions(self) -> np.ndarray:

@@ -1,17 +1,29 @@
-"""Run a scene to completion, writing ``<name>.usd`` and ``series.csv`` frame by frame."""
+"""Run a scene to completion, writing ``<name>.usd`` and ``series.csv`` frame by frame.
+
+Nothing is lost: each CSV row is flushed as it is made, the USD stage is saved every
+``flush_seconds`` and at the end, and both final files are renamed into place. A failure, an
+interruption or ``should_stop()`` ends the loop between two frames, with every completed frame
+written. With ``checkpoint_every = N`` the state is saved every N frames (and on interruption);
+``resume_run(DIR)`` continues from the last checkpoint.
+"""
 
 from __future__ import annotations
 
+import logging
 import time as wallclock
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from . import checkpoint as ckpt
+from .advice import scene_warnings
 from .errors import SimulationFailure
-from .scene import Scene
+from .scene import Scene, parse_scene
 from .series import SeriesWriter
 from .simulation import Frame, Simulation
+
+log = logging.getLogger("warp_fvm")
 
 
 @dataclass
@@ -22,20 +34,23 @@ class RunResult:
     device: str
     steps: int
     frames: list[Frame]
-    wall_time: float  # [s], stepping and diagnostics, outputs included
+    wall_time: float  # [s], stepping, diagnostics and outputs
+    critical_dt: float  # predicted largest stable explicit step [s]
     out_dir: Path | None
     files: list[Path] = field(default_factory=list)
     failure: SimulationFailure | None = None
     interrupted: bool = False
+    steps_run: int = 0  # steps taken by this call (fewer than ``steps`` after a resume)
 
     @property
     def steps_per_second(self) -> float:
-        return self.steps / self.wall_time if self.wall_time > 0 else float("nan")
+        return self.steps_run / self.wall_time if self.wall_time > 0 else float("nan")
 
     def summary(self) -> str:
         last = self.frames[-1]
         lines = [f"{self.scene}: {self.steps} steps, {len(self.frames)} frames on {self.device} "
                  f"in {self.wall_time:.3f} s ({self.steps_per_second:,.0f} steps/s)",
+                 f"predicted critical step 2/omega_max = {self.critical_dt:.4g} s",
                  f"t = {last.time:.6g} s: kinetic {last.kinetic:.6g} J, elastic {last.elastic:.6g} J,"
                  f" gravity {last.gravity:.6g} J, external work {last.external_work:.6g} J,"
                  f" total {last.total:.6g} J",
@@ -46,59 +61,127 @@ class RunResult:
         return "\n".join(lines)
 
 
-def run_scene(scene: Scene, device=None, out_dir: str | Path | None = None, usd: bool = True,
-              use_graph: bool | None = None, max_steps: int | None = None) -> RunResult:
-    """Simulate ``scene`` for its duration (or ``max_steps``), writing outputs into ``out_dir``.
+class _Outputs:
+    """The files of one run folder; ``resume_step`` continues existing ones."""
 
-    The output folder is created only once the model is built. A ``SimulationFailure`` is
-    recorded in the result (not raised) after every frame up to it has been written; an
-    interruption (KeyboardInterrupt, e.g. SIGINT/SIGTERM from the CLI) also keeps every frame.
-    """
-    sim = Simulation(scene, device, use_graph=use_graph)
-    total = sim.total_steps if max_steps is None else min(max_steps, sim.total_steps)
-    every = scene.time.output_every
-    series = stage = None
-    files: list[Path] = []
-    if out_dir is not None:
-        out_dir = Path(out_dir)
+    def __init__(self, scene: Scene, out_dir: Path | None, usd: bool, flush_seconds: float,
+                 resume_step: int | None = None):
+        self.series = self.stage = None
+        self.files: list[Path] = []
+        self.flush_seconds = flush_seconds
+        self._flushed = wallclock.perf_counter()
+        if out_dir is None:
+            return
         out_dir.mkdir(parents=True, exist_ok=True)
-        series = SeriesWriter(out_dir / "series.csv")
-        files.append(series.path)
+        self.series = SeriesWriter(out_dir / "series.csv", resume_step)
+        self.files.append(self.series.path)
         if usd:
             from .usd import UsdWriter
 
-            stage = UsdWriter(out_dir / f"{scene.name}.usd", scene.name, scene.mesh.triangles,
-                              1.0 / (scene.time.dt * every))
-            files.insert(0, stage.path)
-    frames: list[Frame] = []
-    result = RunResult(scene.name, str(sim.device), 0, frames, 0.0, out_dir, files)
+            path = out_dir / f"{scene.name}.usd"
+            if resume_step is not None and path.exists():
+                self.stage = UsdWriter.reopen(path, resume_step * scene.time.dt)
+            else:
+                self.stage = UsdWriter(path, scene.name, scene.mesh.triangles,
+                                       1.0 / (scene.time.dt * scene.time.output_every))
+            self.files.insert(0, path)
+
+    def write(self, sim: Simulation, frame: Frame) -> None:
+        if self.series is not None:
+            self.series.write(frame)
+        if self.stage is not None:
+            x, v = sim.positions(), sim.velocities()
+            if np.isfinite(x).all() and np.isfinite(v).all():
+                self.stage.add_frame(frame.time, x, v, sim.energy_densities())
+            if wallclock.perf_counter() - self._flushed > self.flush_seconds:
+                self.stage.save()
+                self._flushed = wallclock.perf_counter()
+
+    def close(self) -> None:
+        if self.series is not None:
+            self.series.close()
+        if self.stage is not None:
+            self.stage.save()
+
+
+def _loop(sim: Simulation, outputs: _Outputs, result: RunResult, total: int, write_first: bool,
+          checkpoint_every: int | None, out_dir: Path | None, should_stop) -> None:
+    every = sim.scene.time.output_every
+    frames, first_step = result.frames, sim.step_count
+    saving = checkpoint_every is not None and out_dir is not None
 
     def record() -> None:
         frame = sim.diagnostics()
         frames.append(frame)
-        if series is not None:
-            series.write(frame)
-        if stage is not None:
-            x, v = sim.positions(), sim.velocities()
-            if np.isfinite(x).all() and np.isfinite(v).all():
-                stage.add_frame(frame.time, x, v, sim.energy_densities())
+        outputs.write(sim, frame)
         sim.check(frame)
+        if saving and (len(frames) - 1) % checkpoint_every == 0:
+            ckpt.save_checkpoint(out_dir, sim)
 
     start = wallclock.perf_counter()
     try:
-        record()
+        if write_first:
+            record()
+        else:
+            frames.append(sim.diagnostics())
         while sim.step_count < total:
+            if should_stop is not None and should_stop():
+                raise KeyboardInterrupt
             sim.step(min(every, total - sim.step_count))
             record()
     except SimulationFailure as failure:
         result.failure = failure
     except KeyboardInterrupt:
         result.interrupted = True
+        if saving and frames and frames[-1].step == sim.step_count:  # state matches the files
+            ckpt.save_checkpoint(out_dir, sim)
     finally:
         result.wall_time = wallclock.perf_counter() - start
-        result.steps = sim.step_count
-        if series is not None:
-            series.close()
-        if stage is not None:
-            stage.save()
+        result.steps, result.steps_run = sim.step_count, sim.step_count - first_step
+        outputs.close()
+
+
+def run_scene(scene: Scene, device=None, out_dir: str | Path | None = None, usd: bool = True,
+              use_graph: bool | None = None, max_steps: int | None = None,
+              checkpoint_every: int | None = None, should_stop=None,
+              flush_seconds: float = 5.0, deterministic: bool = False) -> RunResult:
+    """Simulate ``scene`` for its duration (or ``max_steps``), writing outputs into ``out_dir``.
+
+    The output folder is created only once the model is built. A ``SimulationFailure`` is
+    recorded in the result (not raised) after every frame up to it has been written.
+    """
+    sim = Simulation(scene, device, use_graph=use_graph, deterministic=deterministic)
+    dt_critical = sim.model.critical_dt()
+    for message in scene_warnings(sim.model, dt_critical):
+        log.warning(message)
+    out_dir = None if out_dir is None else Path(out_dir)
+    total = sim.total_steps if max_steps is None else min(max_steps, sim.total_steps)
+    outputs = _Outputs(scene, out_dir, usd, flush_seconds)
+    if checkpoint_every is not None and out_dir is not None:
+        ckpt.write_run_info(out_dir, scene, {"usd": usd, "checkpoint_every": checkpoint_every,
+                                             "max_steps": max_steps,
+                                             "deterministic": deterministic})
+    result = RunResult(scene.name, str(sim.device), 0, [], 0.0, dt_critical, out_dir,
+                       outputs.files)
+    _loop(sim, outputs, result, total, True, checkpoint_every, out_dir, should_stop)
+    return result
+
+
+def resume_run(out_dir: str | Path, device=None, use_graph: bool | None = None,
+               should_stop=None, flush_seconds: float = 5.0) -> RunResult:
+    """Continue the run in ``out_dir`` from its last checkpoint, with the same scene and options."""
+    out_dir = Path(out_dir)
+    info = ckpt.read_run_info(out_dir)
+    scene = parse_scene(info["scene"], info.get("source", str(out_dir / ckpt.RUN_FILE)))
+    options = info.get("options", {})
+    sim = Simulation(scene, device, use_graph=use_graph,
+                     deterministic=options.get("deterministic", False))
+    ckpt.load_checkpoint(out_dir, sim)
+    outputs = _Outputs(scene, out_dir, options.get("usd", True), flush_seconds, sim.step_count)
+    max_steps = options.get("max_steps")
+    total = sim.total_steps if max_steps is None else min(max_steps, sim.total_steps)
+    result = RunResult(scene.name, str(sim.device), 0, [], 0.0, sim.model.critical_dt(), out_dir,
+                       outputs.files)
+    _loop(sim, outputs, result, total, False, options.get("checkpoint_every"), out_dir,
+          should_stop)
     return result

@@ -11,18 +11,31 @@ from pathlib import Path
 
 from .simulation import SERIES_COLUMNS, Frame
 
+HEADER = ",".join(SERIES_COLUMNS)
+
+
+def format_row(frame: Frame) -> str:
+    return ",".join(repr(v) if isinstance(v, float) else str(v) for v in frame.row())
+
 
 class SeriesWriter:
-    def __init__(self, path: str | Path):
+    """Write ``path`` row by row. ``keep_until_step``: continue an earlier file (resume),
+    keeping its rows up to that step."""
+
+    def __init__(self, path: str | Path, keep_until_step: int | None = None):
         self.path = Path(path)
         self.partial = self.path.with_name(self.path.name + ".partial")
-        self._file = open(self.partial, "w", encoding="utf-8", newline="\n")
-        self._file.write(",".join(SERIES_COLUMNS) + "\n")
-        self._file.flush()
+        kept = []
+        if keep_until_step is not None:
+            source = self.partial if self.partial.exists() else self.path
+            lines = source.read_text(encoding="utf-8").splitlines()[1:] if source.exists() else []
+            kept = [ln for ln in lines if ln and int(ln.split(",", 1)[0]) <= keep_until_step]
+        with open(self.partial, "w", encoding="utf-8", newline="\n") as f:
+            f.write("\n".join([HEADER] + kept) + "\n")
+        self._file = open(self.partial, "a", encoding="utf-8", newline="\n")
 
     def write(self, frame: Frame) -> None:
-        self._file.write(",".join(repr(v) if isinstance(v, float) else str(v)
-                                  for v in frame.row()) + "\n")
+        self._file.write(format_row(frame) + "\n")
         self._file.flush()
 
     def close(self) -> None:

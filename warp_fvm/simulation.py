@@ -49,15 +49,16 @@ class Frame:
 class Simulation:
     """Run a scene on a device.
 
+    deterministic: compile the kernels in Warp's run-to-run deterministic mode (for CUDA).
     use_graph: capture the steps of one output frame in a graph and replay it (default: on).
         Warp captures graphs on CUDA and on the CPU; on the CPU replay removes the Python launch
         overhead (about 17x faster per step on the 14 x 4 seed mesh, benchmarks/step_rate.py).
     """
 
     def __init__(self, scene: Scene, device=None, integrator: str = "symplectic_euler",
-                 use_graph: bool | None = None):
+                 use_graph: bool | None = None, deterministic: bool = False):
         self.scene = scene
-        self.model = Model(scene, device)
+        self.model = Model(scene, device, deterministic)
         self.device = self.model.device
         self.integrator = INTEGRATORS[integrator]()
         self.state = self.model.state()

@@ -22,17 +22,19 @@ def _lift(xy: np.ndarray) -> np.ndarray:
 
 
 class UsdWriter:
-    """Time-sampled stage written in memory and saved (atomically) by ``save()``."""
+    """Time-sampled stage held in memory and saved (atomically) by ``save()``.
+
+    ``save()`` may be called at any time (the runner calls it every few seconds), so that the file
+    on disk always holds the frames written so far.
+    """
 
     def __init__(self, path: str | Path, name: str, triangles: np.ndarray,
                  frames_per_second: float):
         from pxr import Sdf, Usd, UsdGeom, Vt
 
-        self._Vt, self._Sdf = Vt, Sdf
         self.path = Path(path)
         self.fps = float(frames_per_second)
-        self.stage = Usd.Stage.CreateInMemory()
-        stage = self.stage
+        stage = Usd.Stage.CreateInMemory()
         UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
         UsdGeom.SetStageMetersPerUnit(stage, 1.0)
         stage.SetTimeCodesPerSecond(self.fps)
@@ -44,18 +46,52 @@ class UsdWriter:
         prim_name = re.sub(r"[^A-Za-z0-9_]", "_", name)
         if not prim_name or prim_name[0].isdigit():
             prim_name = "_" + prim_name
-        self.mesh = UsdGeom.Mesh.Define(stage, f"/World/{prim_name}")
-        self.mesh.CreateFaceVertexCountsAttr(Vt.IntArray([3] * len(triangles)))
-        self.mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(
+        mesh = UsdGeom.Mesh.Define(stage, f"/World/{prim_name}")
+        mesh.CreateFaceVertexCountsAttr(Vt.IntArray([3] * len(triangles)))
+        mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(
             np.ascontiguousarray(triangles, dtype=np.int32).ravel()))
-        self.mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
-        self.mesh.CreateDoubleSidedAttr(True)
-        self._points = self.mesh.CreatePointsAttr()
-        self._extent = self.mesh.CreateExtentAttr()
-        self._velocities = self.mesh.CreateVelocitiesAttr()
-        self._energy = UsdGeom.PrimvarsAPI(self.mesh).CreatePrimvar(
+        mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+        mesh.CreateDoubleSidedAttr(True)
+        mesh.CreatePointsAttr()
+        mesh.CreateExtentAttr()
+        mesh.CreateVelocitiesAttr()
+        UsdGeom.PrimvarsAPI(mesh).CreatePrimvar(
             "elasticEnergyDensity", Sdf.ValueTypeNames.FloatArray, UsdGeom.Tokens.uniform)
-        self.frames = 0
+        self._bind(stage, mesh)
+
+    @classmethod
+    def reopen(cls, path: str | Path, keep_until: float) -> "UsdWriter":
+        """Open a stage written earlier, dropping the frames after time ``keep_until`` [s]."""
+        from pxr import Usd, UsdGeom
+
+        self = cls.__new__(cls)
+        self.path = Path(path)
+        disk = Usd.Stage.Open(str(self.path))
+        stage = Usd.Stage.CreateInMemory()
+        stage.GetRootLayer().TransferContent(disk.GetRootLayer())
+        self.fps = stage.GetTimeCodesPerSecond()
+        prim = stage.GetDefaultPrim().GetChildren()[0]
+        self._bind(stage, UsdGeom.Mesh(prim))
+        last = keep_until * self.fps
+        for attr in self._sampled():
+            for tc in attr.GetTimeSamples():
+                if tc > last * (1 + 1e-12):
+                    attr.ClearAtTime(tc)
+        stage.SetEndTimeCode(last)
+        return self
+
+    def _bind(self, stage, mesh) -> None:
+        from pxr import UsdGeom, Vt
+
+        self._Vt = Vt
+        self.stage, self.mesh = stage, mesh
+        self._points = mesh.GetPointsAttr()
+        self._extent = mesh.GetExtentAttr()
+        self._velocities = mesh.GetVelocitiesAttr()
+        self._energy = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("elasticEnergyDensity")
+
+    def _sampled(self):
+        return (self._points, self._extent, self._velocities, self._energy.GetAttr())
 
     def time_code(self, time: float) -> float:
         return time * self.fps
@@ -70,7 +106,6 @@ class UsdWriter:
         self._velocities.Set(Vt.Vec3fArray.FromNumpy(_lift(velocities).astype(np.float32)), tc)
         self._energy.Set(Vt.FloatArray.FromNumpy(energy_density.astype(np.float32)), tc)
         self.stage.SetEndTimeCode(max(self.stage.GetEndTimeCode(), tc))
-        self.frames += 1
 
     def save(self) -> None:
         """Export beside the target, then rename: the stage appears whole or not at all."""

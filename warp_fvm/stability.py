@@ -1,0 +1,81 @@
+"""Critical time step of the explicit step, from the highest eigenfrequency of M⁻¹K.
+
+Linearising the scheme at the rest state (F = I) gives small-strain elasticity: with the
+displacement gradient H = D_u D0⁻¹ per triangle, ε = ½(H + Hᵀ), σ = λ tr(ε) I + 2μ ε, the nodal
+force is f_i = σ g_i (the clever rewrite with P ≈ σ), so K u = −f(u). Symplectic Euler on
+M ü = −K u is stable iff Δt ω_max ≤ 2, where ω_max² is the largest eigenvalue of M⁻¹K over the
+free vertices.
+
+``omega_max`` runs power iteration on the symmetric form M^{-½} K M^{-½} (matrix-free, float64
+numpy); its Rayleigh quotient converges to ω_max² from below. ``element_bound`` gives the
+classical upper bound max_e ω_e (each triangle alone with its lumped masses ρA_e/3).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .geometry import DualGeometry
+
+
+def stiffness_apply(geometry: DualGeometry, triangles: np.ndarray, lam: float, mu: float,
+                    u: np.ndarray) -> np.ndarray:
+    """K u [N] for displacements u [m], shape [vertex_count, 2] (rest-state linear elasticity)."""
+    ui, uj, uk = u[triangles[:, 0]], u[triangles[:, 1]], u[triangles[:, 2]]
+    Du = np.stack([uj - ui, uk - ui], axis=-1)
+    H = Du @ geometry.dm_inv
+    eps = 0.5 * (H + np.swapaxes(H, 1, 2))
+    tr = eps[:, 0, 0] + eps[:, 1, 1]
+    sigma = 2.0 * mu * eps
+    sigma[:, 0, 0] += lam * tr
+    sigma[:, 1, 1] += lam * tr
+    f = np.einsum("eab,ecb->eca", sigma, geometry.corner)  # f_c = σ g_c, [m, 3, 2]
+    Ku = np.zeros_like(u)
+    for c in range(3):
+        np.add.at(Ku, triangles[:, c], -f[:, c])
+    return Ku
+
+
+def omega_max(geometry: DualGeometry, triangles: np.ndarray, lam: float, mu: float,
+              mass: np.ndarray, free: np.ndarray, iterations: int = 300, rtol: float = 1e-6,
+              seed: int = 0) -> float:
+    """Largest angular eigenfrequency ω_max [rad/s] of M⁻¹K restricted to the free vertices."""
+    rng = np.random.default_rng(seed)
+    s = np.where(free, 1.0 / np.sqrt(mass), 0.0)[:, None]  # M^{-½} on free vertices, 0 on fixed
+    y = rng.standard_normal((len(mass), 2)) * (s > 0)
+    y /= np.linalg.norm(y)
+    value = 0.0
+    for _ in range(iterations):
+        z = s * stiffness_apply(geometry, triangles, lam, mu, s * y)
+        new = float(np.vdot(y, z))  # Rayleigh quotient of the unit vector y
+        norm = np.linalg.norm(z)
+        if norm == 0.0:
+            return 0.0
+        y = z / norm
+        if abs(new - value) <= rtol * abs(new):
+            value = new
+            break
+        value = new
+    return float(np.sqrt(max(value, 0.0)))
+
+
+def element_bound(geometry: DualGeometry, lam: float, mu: float, density: float) -> float:
+    """max_e ω_e [rad/s]: an upper bound of ω_max (Irons' element eigenvalue theorem)."""
+    # Element stiffness from the linear map u_e (6) → forces (6), built column by column.
+    m = len(geometry.triangle_area)
+    K = np.zeros((m, 6, 6))
+    tri = np.tile(np.arange(3), (m, 1)) + 3 * np.arange(m)[:, None]
+    for col in range(6):
+        u = np.zeros((3 * m, 2))
+        u[tri[:, col // 2], col % 2] = 1.0
+        Ku = stiffness_apply(geometry, tri, lam, mu, u)
+        K[:, :, col] = Ku[tri].reshape(m, 6)
+    lumped = density * geometry.triangle_area / 3.0
+    eig = np.linalg.eigvalsh(0.5 * (K + np.swapaxes(K, 1, 2)))[:, -1] / lumped
+    return float(np.sqrt(eig.max()))
+
+
+def critical_dt(omega: float, method: str = "symplectic_euler") -> float:
+    """Largest stable Δt [s] of an explicit method for the undamped oscillator ω = ω_max."""
+    factor = {"symplectic_euler": 2.0, "verlet": 2.0, "rk4": 2.0 * np.sqrt(2.0)}[method]
+    return factor / omega if omega > 0 else float("inf")
