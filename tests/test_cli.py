@@ -26,9 +26,10 @@ def test_each_scene_runs_and_usd_matches(name, tmp_path, cpu, capsys):
     from pxr import Usd, UsdGeom
 
     out = tmp_path / name
-    steps = 30
+    steps, dt = 30, load_scene(SCENES / f"{name}.toml").time.dt
+    duration = f"time.duration={steps * dt!r}"
     code = main(["run", str(SCENES / f"{name}.toml"), "--out", str(out),
-                 "--set", f"time.duration={steps * 1e-3}", "--set", "time.output_every=10"])
+                 "--set", duration, "--set", "time.output_every=10"])
     assert code == 0
     printed = capsys.readouterr().out
     assert "steps/s" in printed and "kinetic" in printed
@@ -38,11 +39,12 @@ def test_each_scene_runs_and_usd_matches(name, tmp_path, cpu, capsys):
     assert not list(out.glob("*partial*"))
 
     # Re-run the same scene through the API and compare with the time samples of the stage.
-    scene = load_scene(SCENES / f"{name}.toml", [f"time.duration={steps * 1e-3}"])
+    scene = load_scene(SCENES / f"{name}.toml", [duration, "time.output_every=10"])
     sim = Simulation(scene, cpu)
     stage = Usd.Stage.Open(str(out / f"{name}.usd"))
     assert UsdGeom.GetStageUpAxis(stage) == "Y" and UsdGeom.GetStageMetersPerUnit(stage) == 1.0
-    assert stage.GetTimeCodesPerSecond() == pytest.approx(100.0) == stage.GetFramesPerSecond()
+    fps = 1.0 / (10 * dt)
+    assert stage.GetTimeCodesPerSecond() == pytest.approx(fps) == stage.GetFramesPerSecond()
     assert stage.GetEndTimeCode() == pytest.approx(3.0)
     mesh = UsdGeom.Mesh(stage.GetPrimAtPath(f"/World/{name}"))
     assert len(mesh.GetFaceVertexCountsAttr().Get()) == scene.mesh.triangle_count

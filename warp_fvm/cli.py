@@ -130,7 +130,7 @@ def cmd_run(args) -> int:
         result = run_scene(scene, device, out, usd=not args.no_usd,
                            use_graph=False if args.no_graph else None,
                            checkpoint_every=args.checkpoint_every, should_stop=stop,
-                           deterministic=args.deterministic)
+                           deterministic=args.deterministic, keep_frames=False)
     return _report(result, scene.source)
 
 
@@ -140,7 +140,7 @@ def cmd_resume(args) -> int:
     device = _device(args.device)
     with _StopFlag() as stop:
         result = resume_run(args.dir, device, use_graph=False if args.no_graph else None,
-                            should_stop=stop)
+                            should_stop=stop, keep_frames=False)
     return _report(result, str(args.dir))
 
 

@@ -6,6 +6,9 @@ every frame up to the failure has been written.
 """
 
 import json
+import re
+
+_CONTROL = re.compile(r"[\x00-\x1f\x7f]")
 
 
 _NO_VALUE = object()
@@ -20,7 +23,8 @@ def format_value(value) -> str:
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(format_value(v) for v in value) + "]"
     if isinstance(value, dict):
-        return "{" + ", ".join(f"{k} = {format_value(v)}" for k, v in value.items()) + "}"
+        return "{" + ", ".join(f"{json.dumps(str(k))} = {format_value(v)}"
+                               for k, v in value.items()) + "}"
     return str(value)
 
 
@@ -41,8 +45,9 @@ class SceneError(ValueError):
                 shown = shown[:57] + "..."
             where = f"{where} = {shown}" if where else shown
         prefix = ": ".join(p for p in (source, where) if p)
-        message = " ".join(message.split())  # always one line
-        super().__init__(f"{prefix}: {message}" if prefix else message)
+        message = " ".join(message.split())
+        text = f"{prefix}: {message}" if prefix else message
+        super().__init__(_CONTROL.sub(lambda m: repr(m.group())[1:-1], text))  # always one line
 
 
 class SimulationFailure(RuntimeError):

@@ -60,11 +60,13 @@ def boundary_edges(triangles: np.ndarray) -> np.ndarray:
 
 
 def build_mesh(vertices, triangles, side_vertex_sets: dict[str, np.ndarray] | None = None,
-               source: str | None = None, key: str = "mesh") -> TriMesh:
+               source: str | None = None, key: str = "mesh",
+               side_edges: dict[str, np.ndarray] | None = None) -> TriMesh:
     """Validate raw arrays and build a ``TriMesh``.
 
     side_vertex_sets: name → vertex indices; the side's edges are the boundary edges with both end
-    points in the set. Raises ``SceneError`` naming ``source`` and ``key`` on any defect.
+    points in the set. side_edges: name → edges [k, 2], each of which must be a boundary edge.
+    Raises ``SceneError`` naming ``source`` and ``key`` on any defect.
     """
 
     def fail(message: str, sub: str = "") -> SceneError:
@@ -129,6 +131,16 @@ def build_mesh(vertices, triangles, side_vertex_sets: dict[str, np.ndarray] | No
         member = np.zeros(len(X), dtype=bool)
         member[np.asarray(verts, dtype=np.int64)] = True
         sides[name] = bnd[member[bnd[:, 0]] & member[bnd[:, 1]]]
+    if side_edges:
+        index = {tuple(sorted(e)): i for i, e in enumerate(bnd.tolist())}
+        for name, edges in side_edges.items():
+            rows = []
+            for e in np.asarray(edges, dtype=np.int64).reshape(-1, 2).tolist():
+                if tuple(sorted(e)) not in index:
+                    raise fail(f"side '{name}' has edge {e}, which is not on the mesh boundary",
+                               "sides")
+                rows.append(index[tuple(sorted(e))])
+            sides[name] = bnd[sorted(set(rows))]
     return TriMesh(X, T, sides)
 
 

@@ -41,6 +41,7 @@ class RunResult:
     failure: SimulationFailure | None = None
     interrupted: bool = False
     steps_run: int = 0  # steps taken by this call (fewer than ``steps`` after a resume)
+    frame_count: int = 0  # frames computed by this call (``frames`` may hold fewer)
 
     @property
     def steps_per_second(self) -> float:
@@ -48,7 +49,7 @@ class RunResult:
 
     def summary(self) -> str:
         last = self.frames[-1]
-        lines = [f"{self.scene}: {self.steps} steps, {len(self.frames)} frames on {self.device} "
+        lines = [f"{self.scene}: {self.steps} steps, {self.frame_count} frames on {self.device} "
                  f"in {self.wall_time:.3f} s ({self.steps_per_second:,.0f} steps/s)",
                  f"predicted critical step 2/omega_max = {self.critical_dt:.4g} s",
                  f"t = {last.time:.6g} s: kinetic {last.kinetic:.6g} J, elastic {last.elastic:.6g} J,"
@@ -105,17 +106,21 @@ class _Outputs:
 
 
 def _loop(sim: Simulation, outputs: _Outputs, result: RunResult, total: int, write_first: bool,
-          checkpoint_every: int | None, out_dir: Path | None, should_stop) -> None:
+          checkpoint_every: int | None, out_dir: Path | None, should_stop,
+          keep_frames: bool) -> None:
     every = sim.scene.time.output_every
     frames, first_step = result.frames, sim.step_count
     saving = checkpoint_every is not None and out_dir is not None
 
     def record() -> None:
         frame = sim.diagnostics()
+        if not keep_frames and len(frames) > 1:
+            frames.pop()  # keep only the first and the latest frame: memory stays flat
         frames.append(frame)
+        result.frame_count += 1
         outputs.write(sim, frame)
         sim.check(frame)
-        if saving and (len(frames) - 1) % checkpoint_every == 0:
+        if saving and (frame.step // every) % checkpoint_every == 0:
             ckpt.save_checkpoint(out_dir, sim)
 
     start = wallclock.perf_counter()
@@ -124,6 +129,7 @@ def _loop(sim: Simulation, outputs: _Outputs, result: RunResult, total: int, wri
             record()
         else:
             frames.append(sim.diagnostics())
+            result.frame_count += 1
         while sim.step_count < total:
             if should_stop is not None and should_stop():
                 raise KeyboardInterrupt
@@ -144,9 +150,12 @@ def _loop(sim: Simulation, outputs: _Outputs, result: RunResult, total: int, wri
 def run_scene(scene: Scene, device=None, out_dir: str | Path | None = None, usd: bool = True,
               use_graph: bool | None = None, max_steps: int | None = None,
               checkpoint_every: int | None = None, should_stop=None,
-              flush_seconds: float = 5.0, deterministic: bool = False) -> RunResult:
+              flush_seconds: float = 5.0, deterministic: bool = False,
+              keep_frames: bool = True) -> RunResult:
     """Simulate ``scene`` for its duration (or ``max_steps``), writing outputs into ``out_dir``.
 
+    ``keep_frames=False`` keeps only the first and the latest frame in ``RunResult.frames`` (the
+    files hold them all), so that memory stays flat in long runs.
     The output folder is created only once the model is built. A ``SimulationFailure`` is
     recorded in the result (not raised) after every frame up to it has been written.
     """
@@ -163,12 +172,13 @@ def run_scene(scene: Scene, device=None, out_dir: str | Path | None = None, usd:
                                              "deterministic": deterministic})
     result = RunResult(scene.name, str(sim.device), 0, [], 0.0, dt_critical, out_dir,
                        outputs.files)
-    _loop(sim, outputs, result, total, True, checkpoint_every, out_dir, should_stop)
+    _loop(sim, outputs, result, total, True, checkpoint_every, out_dir, should_stop, keep_frames)
     return result
 
 
 def resume_run(out_dir: str | Path, device=None, use_graph: bool | None = None,
-               should_stop=None, flush_seconds: float = 5.0) -> RunResult:
+               should_stop=None, flush_seconds: float = 5.0,
+               keep_frames: bool = True) -> RunResult:
     """Continue the run in ``out_dir`` from its last checkpoint, with the same scene and options."""
     out_dir = Path(out_dir)
     info = ckpt.read_run_info(out_dir)
@@ -183,5 +193,5 @@ def resume_run(out_dir: str | Path, device=None, use_graph: bool | None = None,
     result = RunResult(scene.name, str(sim.device), 0, [], 0.0, sim.model.critical_dt(), out_dir,
                        outputs.files)
     _loop(sim, outputs, result, total, False, options.get("checkpoint_every"), out_dir,
-          should_stop)
+          should_stop, keep_frames)
     return result

@@ -24,6 +24,8 @@ PRECISIONS = ("float32", "float64")
 SHAPES = ("rectangle", "triangles")
 BUILTIN_DIR = Path(__file__).resolve().parent / "scenes"
 DEFAULT_SCENE = "cantilever_gravity"
+MAX_STEPS = 1e12
+MAX_CELLS = 20_000_000  # rectangle cells (40M triangles: about 2.5 GB of device data)
 
 
 @dataclass(frozen=True)
@@ -74,15 +76,29 @@ class Scene:
 
 
 def _read_mesh(t: Table) -> tuple[meshlib.TriMesh, tuple[float, float]]:
+    if "path" in t.data:
+        from .meshfile import read_mesh_file
+
+        path = Path(t.string("path"))
+        if not path.is_absolute() and t.source and not t.source.startswith("<"):
+            path = Path(t.source).parent / path
+        t.finish()
+        mesh = read_mesh_file(path, t.source, t.key("path"))
+        return mesh, tuple(float(c) for c in mesh.vertices.min(axis=0))
     shape = t.choice("shape", SHAPES, "rectangle")
     if shape == "rectangle":
         length = t.number("length", gt=0)
         height = t.number("height", gt=0)
         origin = t.numbers("origin", 2, [0.0, 0.0])
         cells = t.numbers("cells", 2, integer=True, ge=1)
+        if cells[0] * cells[1] > MAX_CELLS:
+            raise t.error("cells", f"at most {MAX_CELLS:,} cells", list(cells))
         diagonal = t.choice("diagonal", meshlib.DIAGONALS, "right")
         t.finish()
-        return meshlib.rectangle(length, height, origin, cells, diagonal), origin
+        try:
+            return meshlib.rectangle(length, height, origin, cells, diagonal), origin
+        except SceneError as exc:
+            raise SceneError(str(exc), t.source, None) from None
     vertices = t.raw("vertices")
     triangles = t.raw("triangles")
     sides = t.table("sides") or Table({}, t.key("sides"), t.source)
@@ -145,6 +161,9 @@ def parse_scene(data: dict, source: str = "<scene>", default_name: str = "scene"
     t.finish()
     if time.duration < time.dt:
         raise t.error("duration", f"is shorter than one step (dt = {time.dt})", time.duration)
+    if time.duration / time.dt > MAX_STEPS:
+        raise t.error("duration", f"needs more than {MAX_STEPS:.0e} steps of dt = {time.dt}",
+                      time.duration)
 
     gravity = None
     g = root.table("gravity")

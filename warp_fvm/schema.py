@@ -26,6 +26,9 @@ class Table:
         self.path, self.source = path, source
         if not isinstance(data, dict):
             raise SceneError("must be a table", source, path or "<root>", data)
+        for k in data:
+            if not isinstance(k, str):
+                raise SceneError("table keys must be strings", source, path or "<root>", k)
         self.data = data
         self.used: set[str] = set()
 
@@ -94,6 +97,8 @@ class Table:
 
     def table(self, name: str, required: bool = False) -> Table | None:
         v = self.raw(name, REQUIRED if required else None)
+        if v is None and required:  # only from Python dicts: TOML has no null
+            raise SceneError("required key is missing", self.source, self.key(name))
         return None if v is None else Table(v, self.key(name), self.source)
 
     def tables(self, name: str) -> list[Table]:

@@ -1,0 +1,79 @@
+"""Soak: many steps of a scene through the full runner, sampling memory (RSS) and energy.
+
+    python benchmarks/soak.py [--scene cantilever_gravity] [--steps 1000000] [--device cpu]
+        [--samples 50] [--usd] [--csv out/soak.csv]
+
+The run writes series.csv at every output frame (and the USD stage with --usd, which grows by
+design: it holds every frame). The process's resident memory is sampled --samples times. Prints
+RSS at the start and the end, its growth after the first 10% of the run, and the total-energy band
+(max − min) over the first and the last 10% of the frames.
+"""
+
+import argparse
+import csv
+import resource
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def rss_mib() -> float:
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * resource.getpagesize() / 2**20
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--scene", default="cantilever_gravity")
+    p.add_argument("--steps", type=int, default=1_000_000)
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--samples", type=int, default=50)
+    p.add_argument("--usd", action="store_true")
+    p.add_argument("--csv", type=Path, default=Path("out/soak.csv"))
+    a = p.parse_args()
+
+    from warp_fvm import load_scene, run_scene
+    from warp_fvm.cli import quiet_warp
+
+    quiet_warp()
+    dt = load_scene(a.scene).time.dt
+    scene = load_scene(a.scene, [f"time.duration={a.steps * dt!r}"])
+    every = scene.time.output_every
+    frames_total = -(-scene.time.steps // every)
+    stride = max(1, frames_total // a.samples)
+    samples, start, calls = [], time.perf_counter(), [0]
+
+    def sample() -> bool:  # called by the runner before each output frame's steps
+        if calls[0] % stride == 0:
+            samples.append((calls[0] * every, time.perf_counter() - start, rss_mib()))
+            print(f"step {samples[-1][0]:>10,}  {samples[-1][1]:8.1f} s  "
+                  f"RSS {samples[-1][2]:8.1f} MiB", flush=True)
+        calls[0] += 1
+        return False
+
+    out = Path("out") / "soak"
+    result = run_scene(scene, a.device, out, usd=a.usd, should_stop=sample, keep_frames=False)
+    samples.append((result.steps, result.wall_time, rss_mib()))
+    series = np.genfromtxt(out / "series.csv", delimiter=",", names=True)
+    totals = series["total"]
+    tenth = max(1, len(totals) // 10)
+    rss = np.array([s[2] for s in samples])
+    growth = rss[len(rss) // 10:].max() - rss[len(rss) // 10]
+    print(f"\n{a.scene} on {a.device}: {result.steps:,} steps, {result.frame_count:,} frames in "
+          f"{result.wall_time:.1f} s ({result.steps_per_second:,.0f} steps/s with outputs)")
+    print(f"RSS start {rss[0]:.1f} MiB, end {rss[-1]:.1f} MiB, growth after the first 10%: "
+          f"{growth:+.2f} MiB")
+    print(f"total-energy band: first 10% {np.ptp(totals[:tenth]):.4g} J, last 10% "
+          f"{np.ptp(totals[-tenth:]):.4g} J (largest elastic energy "
+          f"{series['elastic'].max():.4g} J)")
+    a.csv.parent.mkdir(parents=True, exist_ok=True)
+    with open(a.csv, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["step", "wall_s", "rss_mib"])
+        w.writerows(samples)
+    print(f"wrote {a.csv}")
+
+
+if __name__ == "__main__":
+    main()
