@@ -111,7 +111,7 @@ def test_resume_from_older_checkpoint_drops_later_frames(tmp_path):
 
 def test_resume_cli_and_errors(tmp_path, capsys):
     assert main(["resume", str(tmp_path)]) == 2
-    assert "run.json" in capsys.readouterr().err
+    assert "no run.json" in capsys.readouterr().err
     out = tmp_path / "r"
     assert main(["run", "free_compressed", "--out", str(out), "--set", "time.duration=0.05",
                  "--checkpoint-every", "2"]) == 0

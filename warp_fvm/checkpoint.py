@@ -37,8 +37,7 @@ def read_run_info(out_dir: Path) -> dict:
     try:
         return json.loads(path.read_text())
     except FileNotFoundError:
-        raise SceneError("not a resumable run folder (no run.json; start the run with "
-                         "--checkpoint-every N)", str(out_dir)) from None
+        raise SceneError("not a run folder of warp-fvm (no run.json)", str(out_dir)) from None
     except (OSError, ValueError) as exc:
         raise SceneError(f"cannot read run.json: {exc}", str(path)) from None
 

@@ -166,7 +166,7 @@ def run_scene(scene: Scene, device=None, out_dir: str | Path | None = None, usd:
     out_dir = None if out_dir is None else Path(out_dir)
     total = sim.total_steps if max_steps is None else min(max_steps, sim.total_steps)
     outputs = _Outputs(scene, out_dir, usd, flush_seconds)
-    if checkpoint_every is not None and out_dir is not None:
+    if out_dir is not None:  # run.json: how to rebuild this run (resume, render)
         ckpt.write_run_info(out_dir, scene, {"usd": usd, "checkpoint_every": checkpoint_every,
                                              "max_steps": max_steps,
                                              "deterministic": deterministic})
