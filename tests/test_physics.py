@@ -9,23 +9,27 @@ from warp_fvm import Simulation, parse_scene
 from warp_fvm.material import lame, material_funcs
 
 
-def _material_kernel():
-    law = material_funcs(wp.float64, "stvk")
+def _material_kernel(model="stvk"):
+    law = material_funcs(wp.float64, model)
     mat22d = wp.types.matrix((2, 2), wp.float64)
 
     @wp.kernel(module="unique")
-    def evaluate(F: wp.array(dtype=mat22d), lam: wp.float64, mu: wp.float64,
-                 P: wp.array(dtype=mat22d), psi: wp.array(dtype=wp.float64)):
+    def evaluate(F: wp.array(dtype=mat22d), dF: wp.array(dtype=mat22d), lam: wp.float64,
+                 mu: wp.float64, P: wp.array(dtype=mat22d), psi: wp.array(dtype=wp.float64),
+                 dP: wp.array(dtype=mat22d)):
         i = wp.tid()
         P[i] = law.pk1(F[i], lam, mu)
         psi[i] = law.energy(F[i], lam, mu)
+        dP[i] = law.dpk1(F[i], dF[i], lam, mu)
 
-    def run(F, lam, mu):
-        Fw = wp.array(F, dtype=mat22d, device="cpu")
+    def run(F, lam, mu, dF=None):
+        dF = np.zeros_like(F) if dF is None else dF
+        arrays = [wp.array(a, dtype=mat22d, device="cpu") for a in (F, dF)]
         P = wp.zeros(len(F), dtype=mat22d, device="cpu")
         psi = wp.zeros(len(F), dtype=wp.float64, device="cpu")
-        wp.launch(evaluate, len(F), inputs=[Fw, lam, mu, P, psi], device="cpu")
-        return P.numpy(), psi.numpy()
+        dP = wp.zeros(len(F), dtype=mat22d, device="cpu")
+        wp.launch(evaluate, len(F), inputs=[*arrays, lam, mu, P, psi, dP], device="cpu")
+        return P.numpy(), psi.numpy(), dP.numpy()
 
     return run
 
@@ -38,25 +42,65 @@ def test_lame_parameters():
     assert lam_s == pytest.approx(1.0e5 * 0.3 / (1 - 0.09))  # E ν / (1 − ν²)
 
 
-def test_pk1_is_energy_gradient(cpu):
-    """P = ∂Ψ/∂F, by central differences on random F (including compressions)."""
+MODELS = ["stvk", "linear", "neo_hookean"]
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_pk1_is_energy_gradient_and_dpk1_its_derivative(cpu, model):
+    """P = ∂Ψ/∂F and dP = (∂P/∂F) : dF, by central differences on random F."""
     rng = np.random.default_rng(7)
     F = np.eye(2) + rng.uniform(-0.6, 0.6, (20, 2, 2))
+    dF = rng.standard_normal((20, 2, 2))
     lam, mu = lame(1.0e5, 0.3)
-    run = _material_kernel()
-    P, psi = run(F, lam, mu)
+    run = _material_kernel(model)
+    P, psi, dP = run(F, lam, mu, dF)
     h = 1e-6
     for a in range(2):
         for b in range(2):
-            dF = np.zeros((2, 2))
-            dF[a, b] = h
-            _, up = run(F + dF, lam, mu)
-            _, dn = run(F - dF, lam, mu)
+            step = np.zeros((2, 2))
+            step[a, b] = h
+            up, dn = run(F + step, lam, mu)[1], run(F - step, lam, mu)[1]
             np.testing.assert_allclose(P[:, a, b], (up - dn) / (2 * h), rtol=1e-6, atol=1e-3)
-    # Energy of a known state: uniaxial stretch a, Ψ = ½λ e² + μ e², e = ½(a² − 1).
-    e = 0.5 * (1.2**2 - 1)
-    _, psi = run(np.array([[[1.2, 0.0], [0.0, 1.0]]]), lam, mu)
+    Pu, Pd = run(F + h * dF, lam, mu)[0], run(F - h * dF, lam, mu)[0]
+    np.testing.assert_allclose(dP, (Pu - Pd) / (2 * h), rtol=1e-6, atol=1e-3)
+    # Stress- and energy-free at rest.
+    P0, psi0, _ = run(np.eye(2)[None], lam, mu)
+    assert np.abs(P0).max() < 1e-9 and abs(psi0[0]) < 1e-9
+
+
+def test_stvk_energy_of_uniaxial_stretch(cpu):
+    lam, mu = lame(1.0e5, 0.3)
+    e = 0.5 * (1.2**2 - 1)  # Ψ = ½λ e² + μ e², e = ½(a² − 1)
+    _, psi, _ = _material_kernel()(np.array([[[1.2, 0.0], [0.0, 1.0]]]), lam, mu)
     assert psi[0] == pytest.approx(0.5 * lam * e * e + mu * e * e, rel=1e-12)
+
+
+def test_models_share_the_small_strain_law(cpu):
+    """All three linearise to Hooke's law: dP(I; dF) agree, and P ≈ σ at 1e-6 strain."""
+    rng = np.random.default_rng(3)
+    dF = rng.standard_normal((10, 2, 2))
+    lam, mu = lame(1.0e5, 0.3)
+    I = np.tile(np.eye(2), (10, 1, 1))
+    tangents = [_material_kernel(m)(I, lam, mu, dF)[2] for m in MODELS]
+    for t in tangents[1:]:
+        np.testing.assert_allclose(t, tangents[0], rtol=1e-12, atol=1e-9)
+    small = [_material_kernel(m)(I + 1e-6 * dF, lam, mu)[0] for m in MODELS]
+    for P in small[1:]:
+        np.testing.assert_allclose(P, small[0], rtol=1e-5, atol=1e-6 * lam)
+
+
+def test_neo_hookean_restores_inverted_triangles(cpu):
+    """StVK stops resisting below a = 1/√3 and pulls toward collapse for a < 0; Neo-Hookean's
+    P₁₁ stays negative (pushing back) for every compression, through a ≤ 0."""
+    lam, mu = lame(1.0e5, 0.3)
+    a = np.linspace(-0.8, 0.95, 50)
+    F = np.zeros((50, 2, 2))
+    F[:, 0, 0], F[:, 1, 1] = a, 1.0
+    P_nh = _material_kernel("neo_hookean")(F, lam, mu)[0][:, 0, 0]
+    P_sv = _material_kernel("stvk")(F, lam, mu)[0][:, 0, 0]
+    assert (P_nh < 0).all()
+    assert (P_sv[a < 0] > 0).all()  # StVK: an inverted triangle is pushed further inside out
+    assert np.isfinite(P_nh).all()
 
 
 def elastic_forces(sim, x):
@@ -188,3 +232,27 @@ def test_graph_replay_matches_direct_launches(cpu):
     a.step(3)
     assert np.array_equal(a.positions(), b.positions())
     assert a.diagnostics() == b.diagnostics()
+
+
+def test_damping_dissipates_and_until_static_stops(cpu):
+    """Mass damping drains energy; until_static stops at rest with the static answer."""
+    from warp_fvm import run_scene
+
+    base = beam(traction=[{"side": "right", "value": [0.0, -500.0]}], mesh__cells=[12, 3])
+    undamped = Simulation(parse_scene(base), cpu)
+    damped = Simulation(parse_scene(dict(base, damping={"mass": 20.0})), cpu)
+    for sim in (undamped, damped):
+        sim.step(400)
+    u, d = undamped.diagnostics(), damped.diagnostics()
+    assert abs(u.total) < 0.01 * u.external_work  # undamped: the work done is all still there
+    assert d.total < -0.5 * d.external_work  # damped: most of it has been dissipated
+    static = dict(base, damping={"mass": 20.0},
+                  time={"dt": 1e-3, "duration": 50.0, "output_every": 100, "until_static": True})
+    result = run_scene(parse_scene(static), cpu)
+    assert result.at_rest and result.steps < 50_000
+    sim = Simulation(parse_scene(static), cpu)
+    sim.step(result.steps)
+    assert sim.residual() < 1e-5
+    # The static deflection does not depend on the damping used to reach it.
+    other = run_scene(parse_scene(dict(static, damping={"mass": 40.0})), cpu)
+    assert other.frames[-1].probe_uy == pytest.approx(result.frames[-1].probe_uy, rel=1e-4)

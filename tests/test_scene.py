@@ -153,3 +153,16 @@ def test_custom_triangle_mesh_with_sides():
                                "triangles": [[0, 1, 2], [0, 2, 3]],
                                "sides": {"left": [0, 3], "right": [1, 2]}}))
     assert s.mesh.sides["left"].tolist() == [[3, 0]] and s.fixed == ("left",)
+
+
+def test_damping_and_until_static_keys():
+    s = parse_scene(beam(damping={"mass": 2.0}, time={"dt": 1e-3, "duration": 1.0,
+                                                      "until_static": True}))
+    assert s.damping == 2.0 and s.time.until_static and s.time.static_tolerance == 1e-5
+    with pytest.raises(SceneError, match="needs a \\[damping\\] section"):
+        parse_scene(beam(time={"dt": 1e-3, "duration": 1.0, "until_static": True}))
+    with pytest.raises(SceneError, match="damping.mass = -1.0: must be >= 0"):
+        parse_scene(beam(damping={"mass": -1.0}))
+    with pytest.raises(SceneError, match="time.until_static = 1: must be true or false"):
+        parse_scene(beam(damping={"mass": 1.0}, time={"dt": 1e-3, "duration": 1.0,
+                                                      "until_static": 1}))

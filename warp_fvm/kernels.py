@@ -50,6 +50,7 @@ def make_kernels(scalar, model: str = "stvk", deterministic: bool = False) -> Si
         mass: wp.array(dtype=scalar)  # M_i = ρ A_i [kg]
         inv_mass: wp.array(dtype=scalar)  # 1/M_i [1/kg], 0 for fixed vertices
         gravity: vec2  # gravitational acceleration [m/s²] (zero when the scene has none)
+        damping: scalar  # mass-proportional damping c [1/s]: force −c M v (0: none)
 
     @wp.struct
     class Loads:
@@ -97,7 +98,10 @@ def make_kernels(scalar, model: str = "stvk", deterministic: bool = False) -> Si
     def symplectic_euler(nodes: Nodes, loads: Loads, dt: scalar, x: wp.array(dtype=vec2),
                          v: wp.array(dtype=vec2), f: wp.array(dtype=vec2),
                          x_out: wp.array(dtype=vec2), v_out: wp.array(dtype=vec2)):
-        """v ← v + Δt (f/M + g), x ← x + Δt v; then f ← 0 for the next step.
+        """v ← (v + Δt (f/M + g)) / (1 + c Δt), x ← x + Δt v; then f ← 0 for the next step.
+
+        The damping −c M v is taken implicitly (stable for any c); with c = 0 the division is
+        by exactly 1 and changes nothing.
 
         External work W += Δt f_ext · v_new, exact for a force constant over the step.
         """
@@ -111,7 +115,7 @@ def make_kernels(scalar, model: str = "stvk", deterministic: bool = False) -> Si
         gravity = vec2()
         if w > scalar(0.0):
             gravity = nodes.gravity
-        v_new = v[i] + dt * (w * (force + fe) + gravity)
+        v_new = (v[i] + dt * (w * (force + fe) + gravity)) / (scalar(1.0) + dt * nodes.damping)
         x_out[i] = x[i] + dt * v_new
         v_out[i] = v_new
         f[i] = vec2()

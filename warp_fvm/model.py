@@ -79,6 +79,7 @@ class Model:
         n.mass = self._array(self.mass.astype(s), self.wp_scalar)
         n.inv_mass = self._array(inv_mass.astype(s), self.wp_scalar)
         n.gravity = k.vec2(*(self.scene.gravity or (0.0, 0.0)))
+        n.damping = self.wp_scalar(self.scene.damping)
         return n
 
     def traction_entries(self):
@@ -103,6 +104,18 @@ class Model:
         cat = (lambda a, shape: np.concatenate(a) if a else np.zeros(shape))
         return (cat(vertex, 0).astype(np.int32), cat(group, 0).astype(np.int32),
                 cat(force, (0, 2)), window)
+
+    def external_load(self, time: float) -> np.ndarray:
+        """Gravity M_i g on free vertices plus the tractions active at ``time`` [N], float64,
+        shape [vertex_count, 2]."""
+        load = np.zeros((self.vertex_count, 2))
+        if self.scene.gravity is not None:
+            load[~self.fixed_mask] = self.mass[~self.fixed_mask, None] * np.asarray(
+                self.scene.gravity)
+        vertex, group, force, window = self.traction_entries()
+        active = (window[group, 0] <= time) & (time < window[group, 1])
+        np.add.at(load, vertex[active], force[active])
+        return load
 
     def _loads(self):
         k, s = self.k, self.np_scalar

@@ -42,6 +42,7 @@ class RunResult:
     interrupted: bool = False
     steps_run: int = 0  # steps taken by this call (fewer than ``steps`` after a resume)
     frame_count: int = 0  # frames computed by this call (``frames`` may hold fewer)
+    at_rest: bool | None = None  # with time.until_static: whether the body came to rest
 
     @property
     def steps_per_second(self) -> float:
@@ -57,6 +58,9 @@ class RunResult:
                  f" total {last.total:.6g} J",
                  f"min det F {last.min_det_f:.6g}, probe displacement "
                  f"({last.probe_ux:.6g}, {last.probe_uy:.6g}) m"]
+        if self.at_rest is not None:
+            lines.append("at rest (static tolerance met)" if self.at_rest else
+                         "not at rest by the end of time.duration")
         if self.files:
             lines.append("wrote " + ", ".join(str(p) for p in self.files))
         return "\n".join(lines)
@@ -111,6 +115,9 @@ def _loop(sim: Simulation, outputs: _Outputs, result: RunResult, total: int, wri
     every = sim.scene.time.output_every
     frames, first_step = result.frames, sim.step_count
     saving = checkpoint_every is not None and out_dir is not None
+    static = sim.scene.time.until_static
+    if static:
+        result.at_rest = False
 
     def record() -> None:
         frame = sim.diagnostics()
@@ -120,6 +127,8 @@ def _loop(sim: Simulation, outputs: _Outputs, result: RunResult, total: int, wri
         result.frame_count += 1
         outputs.write(sim, frame)
         sim.check(frame)
+        if static and sim.at_rest(frame, sim.scene.time.static_tolerance):
+            result.at_rest = True
         if saving and (frame.step // every) % checkpoint_every == 0:
             ckpt.save_checkpoint(out_dir, sim)
 
@@ -130,7 +139,7 @@ def _loop(sim: Simulation, outputs: _Outputs, result: RunResult, total: int, wri
         else:
             frames.append(sim.diagnostics())
             result.frame_count += 1
-        while sim.step_count < total:
+        while sim.step_count < total and not result.at_rest:
             if should_stop is not None and should_stop():
                 raise KeyboardInterrupt
             sim.step(min(every, total - sim.step_count))

@@ -42,6 +42,8 @@ class Time:
     dt: float  # step [s]
     duration: float  # simulated time [s]
     output_every: int  # steps per output frame
+    until_static: bool = False  # stop once at rest (dynamic relaxation); duration is the limit
+    static_tolerance: float = 1e-5  # relative residual force and kinetic energy at rest
 
     @property
     def steps(self) -> int:
@@ -72,6 +74,7 @@ class Scene:
     stretch: tuple[float, float]  # initial x = origin + stretch (X − origin)
     velocity: tuple[float, float]  # initial velocity [m/s]
     probe: tuple[float, float]  # material point whose nearest vertex is tracked [m]
+    damping: float = 0.0  # mass-proportional damping c [1/s]; 0: off
     raw: dict = field(repr=False, compare=False, default_factory=dict)
 
 
@@ -157,13 +160,23 @@ def parse_scene(data: dict, source: str = "<scene>", default_name: str = "scene"
 
     t = root.table("time", required=True)
     time = Time(t.number("dt", gt=0), t.number("duration", gt=0),
-                t.integer("output_every", 10, ge=1))
+                t.integer("output_every", 10, ge=1), t.boolean("until_static", False),
+                t.number("static_tolerance", 1e-5, gt=0, lt=1))
     t.finish()
     if time.duration < time.dt:
         raise t.error("duration", f"is shorter than one step (dt = {time.dt})", time.duration)
     if time.duration / time.dt > MAX_STEPS:
         raise t.error("duration", f"needs more than {MAX_STEPS:.0e} steps of dt = {time.dt}",
                       time.duration)
+
+    damping = 0.0
+    d = root.table("damping")
+    if d is not None:
+        damping = d.number("mass", ge=0)
+        d.finish()
+    if time.until_static and damping == 0.0:
+        raise t.error("until_static", "needs a [damping] section: an undamped body never "
+                      "comes to rest", True)
 
     gravity = None
     g = root.table("gravity")
@@ -200,7 +213,7 @@ def parse_scene(data: dict, source: str = "<scene>", default_name: str = "scene"
         p.finish()
     root.finish()
     return Scene(name, source, precision, mesh, origin, material, time, gravity, tuple(fixed),
-                 tuple(tractions), stretch, velocity, probe, raw)
+                 tuple(tractions), stretch, velocity, probe, damping, raw)
 
 
 def resolve_scene_path(spec: str | Path) -> Path:

@@ -74,6 +74,12 @@ class Table:
             raise self.error(name, f"must be one of {', '.join(map(repr, choices))}", v)
         return v
 
+    def boolean(self, name: str, default=REQUIRED) -> bool:
+        v = self.raw(name, default)
+        if not isinstance(v, bool):
+            raise self.error(name, "must be true or false", v)
+        return v
+
     def string(self, name: str, default=REQUIRED) -> str:
         v = self.raw(name, default)
         if not isinstance(v, str) or not v:

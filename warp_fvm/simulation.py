@@ -131,6 +131,28 @@ class Simulation:
                      kinetic + elastic + gravity - work, float(self._min_det.numpy()[0]),
                      float(u[0]), float(u[1]))
 
+    def elastic_forces(self) -> np.ndarray:
+        """Nodal elastic forces Σ_e P^e g_i^e of the current positions [N], float64 [n, 2]."""
+        m = self.model
+        f = wp.zeros(m.vertex_count, dtype=m.k.vec2, device=self.device)
+        wp.launch(m.k.elastic_forces, m.triangle_count, inputs=[m.elements, self.state.x, f],
+                  device=self.device)
+        return f.numpy().astype(np.float64)
+
+    def residual(self) -> float:
+        """Out-of-balance force over the free vertices, ‖f_elastic + f_applied‖ / ‖f_applied‖
+        (relative to the elastic force when nothing is applied)."""
+        free = ~self.model.fixed_mask
+        elastic = self.elastic_forces()[free]
+        load = self.model.external_load(self.time)[free]
+        scale = np.linalg.norm(load) or np.linalg.norm(elastic) or 1.0
+        return float(np.linalg.norm(elastic + load) / scale)
+
+    def at_rest(self, frame: Frame, tolerance: float) -> bool:
+        """Static: relative residual and kinetic/elastic energy below ``tolerance``."""
+        return (frame.kinetic <= tolerance * max(frame.elastic, np.finfo(float).tiny)
+                and self.residual() <= tolerance)
+
     def check(self, frame: Frame) -> None:
         """Raise ``SimulationFailure`` for a non-finite state or an inverted triangle."""
         values = np.array(frame.row(), dtype=np.float64)
