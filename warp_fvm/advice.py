@@ -16,9 +16,9 @@ def scene_warnings(model, dt_critical: float) -> list[str]:
     src = scene.source
     if not scene.fixed and scene.gravity is not None and any(scene.gravity):
         out.append(f"{src}: [gravity] with no [[fixed]] side: the free body just falls")
-    if scene.time.dt > dt_critical:
+    if scene.integrator.explicit and scene.time.dt > dt_critical:
         out.append(f"{src}: time.dt = {scene.time.dt:g} exceeds the predicted critical step "
-                   f"{dt_critical:.4g} s of the explicit integrator: expect it to blow up")
+                   f"{dt_critical:.4g} s of {scene.integrator.method}: expect it to blow up")
     X, T = model.rest, scene.mesh.triangles
     edge = np.linalg.norm(X[T[:, 1]] - X[T[:, 0]], axis=1).max()
     gap = float(np.linalg.norm(X[model.probe] - np.asarray(scene.probe)))

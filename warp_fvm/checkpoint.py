@@ -67,3 +67,4 @@ def load_checkpoint(out_dir: Path, sim) -> None:
     sim.model.loads.clock.assign(data["clock"])
     sim.model.loads.work.assign(data["work"])
     sim.step_count = int(data["step"])
+    sim.restart()

@@ -61,6 +61,7 @@ def make_kernels(scalar, model: str = "stvk", deterministic: bool = False) -> Si
         force: wp.array(dtype=vec2)  # nodal force [N]
         window: wp.array(dtype=vec2)  # per group: [start, stop) [s]
         f_ext: wp.array(dtype=vec2)  # traction force this step [N], shape [vertex_count]
+        f_ext_prev: wp.array(dtype=vec2)  # traction force of the previous step (verlet) [N]
         work: wp.array(dtype=wp.float64)  # external work done so far [J], shape [1]
         clock: wp.array(dtype=wp.int32)  # steps taken, shape [1]
         active: wp.int32  # 1 if the scene has tractions
@@ -86,10 +87,10 @@ def make_kernels(scalar, model: str = "stvk", deterministic: bool = False) -> Si
         wp.atomic_add(f, t[2], fk)
 
     @wp.kernel(module="unique", module_options=options)
-    def apply_tractions(loads: Loads, dt: scalar):
-        """f_ext[v] += force of each entry whose group is active at t = clock Δt."""
+    def apply_tractions(loads: Loads, dt: scalar, offset: scalar):
+        """f_ext[v] += force of each entry whose group is active at t = (clock + offset) Δt."""
         k = wp.tid()
-        t = scalar(loads.clock[0]) * dt
+        t = (scalar(loads.clock[0]) + offset) * dt
         w = loads.window[loads.group[k]]
         if t >= w[0] and t < w[1]:
             wp.atomic_add(loads.f_ext, loads.vertex[k], loads.force[k])

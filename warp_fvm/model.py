@@ -129,26 +129,19 @@ class Model:
         active = self.traction_count > 0
         loads.f_ext = wp.zeros(self.vertex_count if active else 1, dtype=k.vec2,
                                device=self.device)
+        loads.f_ext_prev = wp.zeros_like(loads.f_ext)
         loads.work = wp.zeros(1, dtype=wp.float64, device=self.device)
         loads.clock = wp.zeros(1, dtype=wp.int32, device=self.device)
         loads.active = wp.int32(1 if active else 0)
         return loads
 
     # -- stability -----------------------------------------------------------------------------
-    POWER_ITERATION_MAX_TRIANGLES = 500_000
-
     @functools.cached_property
     def omega_max(self) -> float:
-        """Largest eigenfrequency of M⁻¹K at rest over the free vertices [rad/s].
-
-        Power iteration (accurate) up to ``POWER_ITERATION_MAX_TRIANGLES``, the element bound
-        (an upper bound, so a conservative step) beyond.
-        """
-        if self.triangle_count <= self.POWER_ITERATION_MAX_TRIANGLES:
-            return stability.omega_max(self.geometry, self.scene.mesh.triangles, self.lam, self.mu,
-                                       self.mass, ~self.fixed_mask)
-        return stability.element_bound(self.geometry, self.lam, self.mu,
-                                       self.scene.material.density)
+        """Largest eigenfrequency of M⁻¹K at rest over the free vertices [rad/s]: power
+        iteration (accurate) up to ``stability.POWER_ITERATION_MAX_TRIANGLES`` triangles, the
+        element bound (an upper bound, so a conservative step) beyond."""
+        return stability.scene_omega_max(self.scene)
 
     def critical_dt(self, method: str = "symplectic_euler") -> float:
         """Predicted largest stable explicit step [s] (2/ω_max for symplectic Euler)."""

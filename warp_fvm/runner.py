@@ -169,7 +169,8 @@ def run_scene(scene: Scene, device=None, out_dir: str | Path | None = None, usd:
     recorded in the result (not raised) after every frame up to it has been written.
     """
     sim = Simulation(scene, device, use_graph=use_graph, deterministic=deterministic)
-    dt_critical = sim.model.critical_dt()
+    method = scene.integrator.method if scene.integrator.explicit else "symplectic_euler"
+    dt_critical = sim.model.critical_dt(method)
     for message in scene_warnings(sim.model, dt_critical):
         log.warning(message)
     out_dir = None if out_dir is None else Path(out_dir)

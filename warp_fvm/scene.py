@@ -51,6 +51,26 @@ class Time:
         return max(1, int(round(self.duration / self.dt)))
 
 
+METHODS = ("symplectic_euler", "verlet", "rk4", "implicit_euler", "implicit_midpoint")
+EXPLICIT_METHODS = METHODS[:3]
+LINEAR_SOLVERS = ("cg", "gmres")
+
+
+@dataclass(frozen=True)
+class Integrator:
+    method: str = "symplectic_euler"  # time integrator
+    safety: float = 0.9  # time.dt = "auto": dt = safety × predicted critical step
+    energy_growth: float = 0.5  # failure when total − total(0) > this × max(kinetic + elastic)
+    tolerance: float = 1e-8  # implicit: relative Newton residual
+    max_newton: int = 25  # implicit: Newton iterations per step
+    linear_solver: str = "cg"  # implicit: "cg" (GMRES fallback) or "gmres"
+    max_linear: int = 1000  # implicit: Krylov iterations per Newton step
+
+    @property
+    def explicit(self) -> bool:
+        return self.method in EXPLICIT_METHODS
+
+
 @dataclass(frozen=True)
 class Traction:
     side: str  # boundary set name
@@ -75,6 +95,8 @@ class Scene:
     velocity: tuple[float, float]  # initial velocity [m/s]
     probe: tuple[float, float]  # material point whose nearest vertex is tracked [m]
     damping: float = 0.0  # mass-proportional damping c [1/s]; 0: off
+    integrator: Integrator = Integrator()
+    dt_auto: bool = False  # time.dt was "auto" (resolved from the critical step)
     raw: dict = field(repr=False, compare=False, default_factory=dict)
 
 
@@ -158,11 +180,39 @@ def parse_scene(data: dict, source: str = "<scene>", default_name: str = "scene"
     )
     m.finish()
 
+    i = root.table("integrator") or Table({}, "integrator", source)
+    integrator = Integrator(
+        method=i.choice("method", METHODS, "symplectic_euler"),
+        safety=i.number("safety", 0.9, gt=0, le=1),
+        energy_growth=i.number("energy_growth", 0.5, gt=0),
+        tolerance=i.number("tolerance", 1e-8, gt=0, lt=1),
+        max_newton=i.integer("max_newton", 25, ge=1),
+        linear_solver=i.choice("linear_solver", LINEAR_SOLVERS, "cg"),
+        max_linear=i.integer("max_linear", 1000, ge=1))
+    i.finish()
+
     t = root.table("time", required=True)
+    dt_auto = t.raw("dt") == "auto"
+    if dt_auto:
+        if not integrator.explicit:
+            raise t.error("dt", f"'auto' picks an explicit step; give a number for "
+                          f"{integrator.method}", "auto")
+        t.data = dict(t.data, dt=1.0)  # placeholder until the mesh is known (below)
     time = Time(t.number("dt", gt=0), t.number("duration", gt=0),
                 t.integer("output_every", 10, ge=1), t.boolean("until_static", False),
                 t.number("static_tolerance", 1e-5, gt=0, lt=1))
     t.finish()
+    if dt_auto:
+        from .stability import critical_dt, scene_omega_max
+
+        partial = Scene(name, source, precision, mesh, origin, material, time, None,
+                        tuple(f.string("side") for f in root.tables("fixed")), (), (1.0, 1.0),
+                        (0.0, 0.0), (0.0, 0.0))
+        for f in root.tables("fixed"):
+            _side(f, mesh)
+        dt = integrator.safety * critical_dt(scene_omega_max(partial), integrator.method)
+        time = Time(dt, time.duration, time.output_every, time.until_static,
+                    time.static_tolerance)
     if time.duration < time.dt:
         raise t.error("duration", f"is shorter than one step (dt = {time.dt})", time.duration)
     if time.duration / time.dt > MAX_STEPS:
@@ -213,7 +263,7 @@ def parse_scene(data: dict, source: str = "<scene>", default_name: str = "scene"
         p.finish()
     root.finish()
     return Scene(name, source, precision, mesh, origin, material, time, gravity, tuple(fixed),
-                 tuple(tractions), stretch, velocity, probe, damping, raw)
+                 tuple(tractions), stretch, velocity, probe, damping, integrator, dt_auto, raw)
 
 
 def resolve_scene_path(spec: str | Path) -> Path:

@@ -19,7 +19,7 @@ import numpy as np
 import warp as wp
 
 from .errors import SimulationFailure
-from .integrator import INTEGRATORS
+from .integrator import make_integrator
 from .model import Model
 from .scene import Scene
 
@@ -55,17 +55,20 @@ class Simulation:
         overhead (about 17x faster per step on the 14 x 4 seed mesh, benchmarks/step_rate.py).
     """
 
-    def __init__(self, scene: Scene, device=None, integrator: str = "symplectic_euler",
-                 use_graph: bool | None = None, deterministic: bool = False):
+    def __init__(self, scene: Scene, device=None, use_graph: bool | None = None,
+                 deterministic: bool = False):
         self.scene = scene
         self.model = Model(scene, device, deterministic)
         self.device = self.model.device
-        self.integrator = INTEGRATORS[integrator]()
+        self.integrator = make_integrator(scene.integrator)
         self.state = self.model.state()
         self.x0 = wp.clone(self.state.x)
         self.dt = scene.time.dt
         self.step_count = 0
-        self.use_graph = True if use_graph is None else use_graph
+        self.integrator.prime(self.model, self.state)
+        explicit = self.integrator.explicit
+        self.use_graph = explicit if use_graph is None else (use_graph and explicit)
+        self._reference = None  # (total at the first frame, max kinetic + elastic so far)
         self._graphs: dict[int, object] = {}
         m, dev, scalar = self.model, self.device, self.model.wp_scalar
         self._sums = wp.zeros(3, dtype=wp.float64, device=dev)
@@ -80,6 +83,12 @@ class Simulation:
     @property
     def total_steps(self) -> int:
         return self.scene.time.steps
+
+    def restart(self) -> None:
+        """Rebuild the integrator's memory after the state was replaced (checkpoint restore)."""
+        self._graphs.clear()
+        self.integrator = make_integrator(self.scene.integrator)
+        self.integrator.prime(self.model, self.state)
 
     # -- stepping ------------------------------------------------------------------------------
     def _launch_steps(self, n: int) -> None:
@@ -102,6 +111,10 @@ class Simulation:
         self.step_count += n
 
     # -- reading state -------------------------------------------------------------------------
+    def _method(self) -> str:
+        method = self.scene.integrator.method
+        return method if self.integrator.explicit else "symplectic_euler"
+
     def positions(self) -> np.ndarray:
         """Positions x [m], float64, shape [vertex_count, 2]."""
         return self.state.x.numpy().astype(np.float64)
@@ -154,7 +167,10 @@ class Simulation:
                 and self.residual() <= tolerance)
 
     def check(self, frame: Frame) -> None:
-        """Raise ``SimulationFailure`` for a non-finite state or an inverted triangle."""
+        """Raise ``SimulationFailure`` for a non-finite state, an inverted triangle (det F ≤ 0,
+        except for ``neo_hookean``, which is built to recover) or energy growth: total − total at
+        the first checked frame > ``integrator.energy_growth`` × the largest kinetic + elastic
+        energy so far (an unstable explicit step feeds spurious energy into the motion)."""
         values = np.array(frame.row(), dtype=np.float64)
         if not np.isfinite(values).all():
             x, v = self.positions(), self.velocities()
@@ -162,7 +178,20 @@ class Simulation:
             where = f"vertex {bad[0]} has x = {x[bad[0]].tolist()}, v = {v[bad[0]].tolist()}" \
                 if bad.size else "energies are not finite"
             raise SimulationFailure(f"non-finite state: {where}", frame.step, frame.time)
-        if frame.min_det_f <= 0.0:
+        mechanical = frame.kinetic + frame.elastic
+        if self._reference is None:
+            self._reference = [frame.total, mechanical]
+        self._reference[1] = max(self._reference[1], mechanical)
+        growth = frame.total - self._reference[0]
+        bound = self.scene.integrator.energy_growth * self._reference[1]
+        if self._reference[1] > 0 and growth > bound:
+            raise SimulationFailure(
+                f"energy growth: total energy rose by {growth:.4g} J, more than "
+                f"{self.scene.integrator.energy_growth:g} x the largest kinetic + elastic energy "
+                f"{self._reference[1]:.4g} J (unstable time step? predicted critical step "
+                f"{self.model.critical_dt(self._method()):.4g} s, dt = {self.dt:.4g} s)",
+                frame.step, frame.time)
+        if frame.min_det_f <= 0.0 and self.scene.material.model != "neo_hookean":
             det = self.det_f.numpy()
             e = int(np.argmin(det))
             tri = self.model.scene.mesh.triangles[e].tolist()

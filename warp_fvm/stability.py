@@ -75,6 +75,25 @@ def element_bound(geometry: DualGeometry, lam: float, mu: float, density: float)
     return float(np.sqrt(eig.max()))
 
 
+def scene_omega_max(scene) -> float:
+    """ω_max [rad/s] of a scene at rest (float64 numpy; no Warp)."""
+    from .geometry import dual_geometry
+    from .material import lame
+
+    geometry = dual_geometry(scene.mesh)
+    lam, mu = lame(scene.material.young, scene.material.poisson, scene.material.plane)
+    fixed = np.zeros(scene.mesh.vertex_count, dtype=bool)
+    for side in scene.fixed:
+        fixed[scene.mesh.side_vertices(side)] = True
+    mass = scene.material.density * geometry.dual_area
+    if scene.mesh.triangle_count <= POWER_ITERATION_MAX_TRIANGLES:
+        return omega_max(geometry, scene.mesh.triangles, lam, mu, mass, ~fixed)
+    return element_bound(geometry, lam, mu, scene.material.density)
+
+
+POWER_ITERATION_MAX_TRIANGLES = 500_000
+
+
 def critical_dt(omega: float, method: str = "symplectic_euler") -> float:
     """Largest stable Δt [s] of an explicit method for the undamped oscillator ω = ω_max."""
     factor = {"symplectic_euler": 2.0, "verlet": 2.0, "rk4": 2.0 * np.sqrt(2.0)}[method]
