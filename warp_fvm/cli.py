@@ -13,6 +13,7 @@ import signal
 import sys
 from pathlib import Path
 
+from . import render_cli
 from .errors import SceneError
 
 EXIT_OK, EXIT_INPUT, EXIT_FAILED, EXIT_INTERRUPTED = 0, 2, 3, 130
@@ -43,7 +44,18 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a scene key by dotted path, the value parsed as TOML "
                           "(e.g. --set material.young=1.5e5 --set mesh.cells=[28,8]); repeatable")
-    run.add_argument("--no-usd", action="store_true", help="write series.csv only")
+    run.add_argument("--no-usd", action="store_true", help="write no USD stage")
+    run.add_argument("--usd-thickness", type=float, default=0.0, metavar="T",
+                     help="extrude the USD mesh to a closed slab T metres thick (top, bottom and "
+                          "side walls, normals outward), for renderers (default: 0, flat)")
+    run.add_argument("--usd-color", default="none", metavar="FIELD",
+                     help="add a per-face displayColor to the stage from energy, von_mises or "
+                          "det_f (viridis over the field's range across the run; default: none)")
+    run.add_argument("--vtk", action="store_true",
+                     help="also write a ParaView time series: DIR/vtk/frame_NNNN.vtu and "
+                          "DIR/<name>.pvd (displacement, velocity, energy density, stress)")
+    run.add_argument("--no-plot", action="store_true",
+                     help="do not draw DIR/energy.png (drawn only when matplotlib is installed)")
     run.add_argument("--checkpoint-every", type=int, default=None, metavar="N",
                      help="save the full state every N output frames (and on interruption), "
                           "so that 'warp-fvm resume DIR' can continue the run")
@@ -56,6 +68,7 @@ def _parser() -> argparse.ArgumentParser:
     resume.add_argument("dir", type=Path, help="the run's output folder")
     _add_device_flags(resume)
     sub.add_parser("scenes", help="list the built-in scenes")
+    render_cli.add_parser(sub)
     return parser
 
 
@@ -121,8 +134,16 @@ def cmd_run(args) -> int:
     from .runner import run_scene
     from .scene import load_scene
 
+    from .fields import FIELDS
+
     if args.checkpoint_every is not None and args.checkpoint_every < 1:
         raise SceneError("must be >= 1", "--checkpoint-every", None, args.checkpoint_every)
+    if not args.usd_thickness >= 0.0 or args.usd_thickness == float("inf"):
+        raise SceneError("must be a finite number >= 0 [m]", "--usd-thickness", None,
+                         args.usd_thickness)
+    if args.usd_color not in ("none", *FIELDS):
+        raise SceneError(f"unknown field (choose none, {', '.join(FIELDS)})", "--usd-color",
+                         None, args.usd_color)
     scene = load_scene(args.scene, args.overrides)
     device = _device(args.device)
     out = args.out if args.out is not None else Path("out") / scene.name
@@ -130,7 +151,10 @@ def cmd_run(args) -> int:
         result = run_scene(scene, device, out, usd=not args.no_usd,
                            use_graph=False if args.no_graph else None,
                            checkpoint_every=args.checkpoint_every, should_stop=stop,
-                           deterministic=args.deterministic, keep_frames=False)
+                           deterministic=args.deterministic, keep_frames=False, vtk=args.vtk,
+                           usd_thickness=args.usd_thickness,
+                           usd_color=None if args.usd_color == "none" else args.usd_color,
+                           plot=not args.no_plot)
     return _report(result, scene.source)
 
 
@@ -166,7 +190,8 @@ def main(argv=None) -> int:
         logger.addHandler(_StderrHandler(logging.INFO))
         logger.propagate = False
     try:
-        return {"run": cmd_run, "resume": cmd_resume, "scenes": cmd_scenes}[args.command](args)
+        return {"run": cmd_run, "resume": cmd_resume, "scenes": cmd_scenes,
+                "render": render_cli.run}[args.command](args)
     except SceneError as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_INPUT

@@ -63,12 +63,18 @@ class RunResult:
 
 
 class _Outputs:
-    """The files of one run folder; ``resume_step`` continues existing ones."""
+    """The files of one run folder; ``resume_step`` continues existing ones.
+
+    ``options``: ``vtk`` (bool), ``usd_thickness`` [m] and ``usd_color`` (a field name or None),
+    as recorded in run.json.
+    """
 
     def __init__(self, scene: Scene, out_dir: Path | None, usd: bool, flush_seconds: float,
-                 resume_step: int | None = None):
-        self.series = self.stage = None
+                 resume_step: int | None = None, options: dict | None = None):
+        self.series = self.stage = self.vtk = self._fields = None
         self.files: list[Path] = []
+        options = options or {}
+        self.usd_color = options.get("usd_color")
         self.flush_seconds = flush_seconds
         self._flushed = wallclock.perf_counter()
         if out_dir is None:
@@ -84,25 +90,46 @@ class _Outputs:
                 self.stage = UsdWriter.reopen(path, resume_step * scene.time.dt)
             else:
                 self.stage = UsdWriter(path, scene.name, scene.mesh.triangles,
-                                       1.0 / (scene.time.dt * scene.time.output_every))
+                                       1.0 / (scene.time.dt * scene.time.output_every),
+                                       options.get("usd_thickness") or 0.0, self.usd_color)
             self.files.insert(0, path)
+        if options.get("vtk"):
+            from .vtk import VtkWriter
+
+            self.vtk = VtkWriter(out_dir, scene.name, scene.mesh.vertices, scene.mesh.triangles,
+                                 None if resume_step is None else resume_step * scene.time.dt)
+            self.files.append(self.vtk.path)
 
     def write(self, sim: Simulation, frame: Frame) -> None:
         if self.series is not None:
             self.series.write(frame)
-        if self.stage is not None:
-            x, v = sim.positions(), sim.velocities()
-            if np.isfinite(x).all() and np.isfinite(v).all():
-                self.stage.add_frame(frame.time, x, v, sim.energy_densities())
-            if wallclock.perf_counter() - self._flushed > self.flush_seconds:
-                self.stage.save()
-                self._flushed = wallclock.perf_counter()
+        if self.stage is None and self.vtk is None:
+            return
+        x, v = sim.positions(), sim.velocities()
+        if np.isfinite(x).all() and np.isfinite(v).all():
+            fields = None
+            if self.vtk is not None or self.usd_color not in (None, "energy"):
+                from .fields import TriangleFields
+
+                self._fields = self._fields or TriangleFields(sim.model)
+                fields = self._fields.compute(x)
+            energy = sim.energy_densities()
+            if self.stage is not None:
+                self.stage.add_frame(frame.time, x, v, energy,
+                                     fields and fields.get(self.usd_color))
+            if self.vtk is not None:
+                self.vtk.add_frame(frame.time, x, v, energy, fields["cauchy"],
+                                   fields["von_mises"], fields["det_f"])
+        if wallclock.perf_counter() - self._flushed > self.flush_seconds:
+            for writer in (self.stage, self.vtk):
+                if writer is not None:
+                    writer.save()
+            self._flushed = wallclock.perf_counter()
 
     def close(self) -> None:
-        if self.series is not None:
-            self.series.close()
-        if self.stage is not None:
-            self.stage.save()
+        for writer in (self.series, self.stage, self.vtk):
+            if writer is not None:
+                writer.close()
 
 
 def _loop(sim: Simulation, outputs: _Outputs, result: RunResult, total: int, write_first: bool,
@@ -151,8 +178,13 @@ def run_scene(scene: Scene, device=None, out_dir: str | Path | None = None, usd:
               use_graph: bool | None = None, max_steps: int | None = None,
               checkpoint_every: int | None = None, should_stop=None,
               flush_seconds: float = 5.0, deterministic: bool = False,
-              keep_frames: bool = True) -> RunResult:
+              keep_frames: bool = True, vtk: bool = False, usd_thickness: float = 0.0,
+              usd_color: str | None = None, plot: bool = True) -> RunResult:
     """Simulate ``scene`` for its duration (or ``max_steps``), writing outputs into ``out_dir``.
+
+    Besides series.csv: ``usd`` the stage (``usd_thickness`` [m] > 0 extrudes it to a slab,
+    ``usd_color`` a field name of ``fields.FIELDS`` colours it), ``vtk`` the ParaView series,
+    ``plot`` energy.png (skipped with a warning without matplotlib).
 
     ``keep_frames=False`` keeps only the first and the latest frame in ``RunResult.frames`` (the
     files hold them all), so that memory stays flat in long runs.
@@ -165,15 +197,28 @@ def run_scene(scene: Scene, device=None, out_dir: str | Path | None = None, usd:
         log.warning(message)
     out_dir = None if out_dir is None else Path(out_dir)
     total = sim.total_steps if max_steps is None else min(max_steps, sim.total_steps)
-    outputs = _Outputs(scene, out_dir, usd, flush_seconds)
+    options = {"vtk": vtk, "usd_thickness": usd_thickness, "usd_color": usd_color,
+               "plot": plot}
+    outputs = _Outputs(scene, out_dir, usd, flush_seconds, options=options)
     if out_dir is not None:  # run.json: how to rebuild this run (resume, render)
         ckpt.write_run_info(out_dir, scene, {"usd": usd, "checkpoint_every": checkpoint_every,
                                              "max_steps": max_steps,
-                                             "deterministic": deterministic})
+                                             "deterministic": deterministic, **options})
     result = RunResult(scene.name, str(sim.device), 0, [], 0.0, dt_critical, out_dir,
                        outputs.files)
     _loop(sim, outputs, result, total, True, checkpoint_every, out_dir, should_stop, keep_frames)
+    _plot(result, scene, plot)
     return result
+
+
+def _plot(result: RunResult, scene: Scene, plot: bool) -> None:
+    """energy.png beside series.csv, once the outputs are closed."""
+    if plot and result.out_dir is not None:
+        from .plots import write_energy_plot
+
+        path = write_energy_plot(result.out_dir, scene)
+        if path is not None:
+            result.files.append(path)
 
 
 def resume_run(out_dir: str | Path, device=None, use_graph: bool | None = None,
@@ -187,11 +232,13 @@ def resume_run(out_dir: str | Path, device=None, use_graph: bool | None = None,
     sim = Simulation(scene, device, use_graph=use_graph,
                      deterministic=options.get("deterministic", False))
     ckpt.load_checkpoint(out_dir, sim)
-    outputs = _Outputs(scene, out_dir, options.get("usd", True), flush_seconds, sim.step_count)
+    outputs = _Outputs(scene, out_dir, options.get("usd", True), flush_seconds, sim.step_count,
+                       options)
     max_steps = options.get("max_steps")
     total = sim.total_steps if max_steps is None else min(max_steps, sim.total_steps)
     result = RunResult(scene.name, str(sim.device), 0, [], 0.0, sim.model.critical_dt(), out_dir,
                        outputs.files)
     _loop(sim, outputs, result, total, False, options.get("checkpoint_every"), out_dir,
           should_stop, keep_frames)
+    _plot(result, scene, options.get("plot", True))
     return result
