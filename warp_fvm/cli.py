@@ -26,21 +26,43 @@ def _add_device_flags(p: argparse.ArgumentParser) -> None:
                    help="launch kernels one by one instead of replaying a captured graph")
 
 
+EPILOG = """\
+exit codes: 0 success; 2 invalid input (one 'error:' line); 3 the simulation
+failed (frames up to the failure are kept); 130 interrupted (Ctrl-C, SIGTERM).
+'warp-fvm COMMAND --help' describes each command.
+
+examples:
+  warp-fvm run                                 # the default scene, into out/<name>
+  warp-fvm run traction_release --vtk --set time.duration=1.0
+  warp-fvm render out/cantilever_gravity --steps 0,500,900
+  warp-fvm resume out/cantilever_gravity"""
+
+RUN_DESCRIPTION = """\
+Simulate a scene and print a summary. Writes into DIR (default out/<name>):
+  <name>.usd     animated USD stage (unless --no-usd)
+  series.csv     per frame: energies [J], min det F, probe displacement [m]
+  energy.png     energies against time (unless --no-plot; needs matplotlib)
+  run.json       scene and options, for 'warp-fvm resume' and 'warp-fvm render'
+  vtk/, <name>.pvd  ParaView time series (with --vtk)"""
+
+
 def _parser() -> argparse.ArgumentParser:
     from .scene import DEFAULT_SCENE
 
     parser = argparse.ArgumentParser(
         prog="warp-fvm",
-        description="Dynamic hyperelastic solids in 2D: vertex-centred finite volumes on "
-                    "triangle meshes, Saint Venant-Kirchhoff, NVIDIA Warp kernels.")
+        description="Dynamic hyperelastic solids in 2D: vertex-centred finite volumes on\n"
+                    "triangle meshes, Saint Venant-Kirchhoff, NVIDIA Warp kernels.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    run = sub.add_parser("run", help="simulate a scene and write USD + CSV outputs",
-                         description="Simulate a scene; write DIR/<name>.usd and DIR/series.csv "
-                                     "and print a summary.")
-    run.add_argument("scene", nargs="?", default=DEFAULT_SCENE,
+    run = sub.add_parser("run", help="simulate a scene and write its outputs",
+                         description=RUN_DESCRIPTION,
+                         formatter_class=argparse.RawDescriptionHelpFormatter)
+    run.add_argument("scene", nargs="?", default=DEFAULT_SCENE, metavar="SCENE",
                      help=f"scene file, or the name of a built-in scene (default: {DEFAULT_SCENE})")
     _add_device_flags(run)
-    run.add_argument("--out", type=Path, default=None, help="output folder (default: out/<name>)")
+    run.add_argument("--out", type=Path, default=None, metavar="DIR",
+                     help="output folder (default: out/<name>)")
     run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a scene key by dotted path, the value parsed as TOML "
                           "(e.g. --set material.young=1.5e5 --set mesh.cells=[28,8]); repeatable")
@@ -64,10 +86,14 @@ def _parser() -> argparse.ArgumentParser:
                           "CPU runs are deterministic anyway")
     resume = sub.add_parser("resume", help="continue a run from its last checkpoint",
                             description="Continue the run in DIR (started with "
-                                        "--checkpoint-every) from its last checkpoint.")
-    resume.add_argument("dir", type=Path, help="the run's output folder")
+                                        "--checkpoint-every) from its last checkpoint, with the "
+                                        "scene and output options recorded in DIR/run.json; "
+                                        "frames written after that checkpoint are dropped.")
+    resume.add_argument("dir", type=Path, metavar="DIR", help="the run's output folder")
     _add_device_flags(resume)
-    sub.add_parser("scenes", help="list the built-in scenes")
+    sub.add_parser("scenes", help="list the built-in scenes",
+                   description="List the scenes shipped with warp-fvm (name and file); "
+                               "'warp-fvm run NAME' runs one.")
     render_cli.add_parser(sub)
     return parser
 

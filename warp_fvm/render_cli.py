@@ -13,21 +13,26 @@ from .errors import SceneError
 from .fields import FIELDS
 
 DESCRIPTION = """\
-Draw frames of a finished run: the deformed mesh coloured by a field (with a colour bar), black
-arrows for the vertex velocities and blue arrows for the total nodal forces (elastic + gravity +
-active tractions; none on fixed vertices), the rest shape dashed. Writes OUT/frame_NNNN_FIELD.png
-per frame. Frames are read from DIR/<name>.usd; the scene is rebuilt from DIR/run.json, and the
-forces and fields are recomputed with the model. Colour range and arrow scales are shared by all
-pictures of one call. Needs matplotlib (pip install 'warp-fvm[charts]'); animations need imageio,
-and MP4 also imageio-ffmpeg."""
+Draw frames of a run: the deformed mesh coloured by a field (with a colour
+bar), black arrows for the vertex velocities, blue arrows for the total nodal
+forces (elastic + gravity + active tractions; none on fixed vertices), and the
+rest shape dashed. Writes OUT/frame_NNNN_FIELD.png per frame.
+
+Frames come from DIR/<name>.usd, the scene from DIR/run.json; forces and fields
+are recomputed with the model. The colour range and the arrow scales are shared
+by all pictures of one call (keys above each picture). Needs matplotlib
+(pip install 'warp-fvm[charts]'); animations need imageio, MP4 imageio-ffmpeg."""
 
 EPILOG = """\
-fields: energy = elastic energy density [J/m^2]; von_mises = von Mises stress [Pa] of the Cauchy
-stress, with sigma_zz = lambda tr(E) / det F in plane strain and 0 in plane stress; det_f = det F
-(area ratio, diverging colours around 1).
+fields:
+  energy     elastic energy density [J/m^2]
+  von_mises  von Mises stress [Pa] of the Cauchy stress, with
+             sigma_zz = lambda tr(E) / det F in plane strain, 0 in plane stress
+  det_f      det F, the area ratio (diverging colours around 1)
+
 examples:
   warp-fvm render out/cantilever_gravity --frames 0,50,100
-  warp-fvm render out/cantilever_gravity --steps 0,500,900 --field von_mises --out pictures
+  warp-fvm render out/cantilever_gravity --steps 0,500,900 --field von_mises
   warp-fvm render out/traction_release --animate release.gif --stride 2"""
 
 
