@@ -124,7 +124,7 @@ class FramePainter:
         else:
             self.vmin, self.vmax = 0.0, max(float(values.max()), 1e-12)
         rest = run.scene.mesh.vertices
-        size = float(np.max(rest.max(axis=0) - rest.min(axis=0)))
+        self.size = size = float(np.max(rest.max(axis=0) - rest.min(axis=0)))  # [m]
         self.v_max = max(float(max(np.linalg.norm(d["v"], axis=1).max()
                                    for d in self.data.values())), 0.0)
         self.f_max = max(float(max(np.linalg.norm(d["f"], axis=1).max()
@@ -166,16 +166,17 @@ class FramePainter:
         if self.fixed.any():
             ax.plot(x[self.fixed, 0], x[self.fixed, 1], "s", color="0.2", markersize=3,
                     label="fixed")
-        for vec, scale, peak, color, unit_label in (
-                (d["v"], self.v_scale, self.v_max, "black", "m/s"),
-                (d["f"], self.f_scale, self.f_max, "tab:blue", "N")):
+        key_length = ARROW_FRACTION * self.size / (self.limits[0][1] - self.limits[0][0])
+        for vec, scale, peak, color, name, unit, left in (
+                (d["v"], self.v_scale, self.v_max, "black", "velocity", "m/s", 0.0),
+                (d["f"], self.f_scale, self.f_max, "tab:blue", "force", "N", 0.5)):
             if scale > 0:
                 q = ax.quiver(x[:, 0], x[:, 1], scale * vec[:, 0], scale * vec[:, 1], color=color,
                               angles="xy", scale_units="xy", scale=1.0, width=0.0025,
                               headwidth=4, zorder=3)
-                ax.quiverkey(q, 0.08 if color == "black" else 0.60, 1.025, scale * peak,
-                             f"{'velocity' if color == 'black' else 'force'} {peak:.3g} {unit_label}", labelpos="E", coordinates="axes",
-                             fontproperties={"size": 8})
+                # Key above the axes; with the label east of it, X is the arrow's tip.
+                ax.quiverkey(q, left + key_length, 1.025, scale * peak, f"{name} {peak:.3g} {unit}",
+                             labelpos="E", coordinates="axes", fontproperties={"size": 8})
         ax.set_xlim(*self.limits[0])
         ax.set_ylim(*self.limits[1])
         ax.set_aspect("equal")
