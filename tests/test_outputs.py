@@ -1,6 +1,7 @@
 """Outputs people use: energy.png, frame pictures and animations, the VTU series, the USD slab,
 colours and USD's own compliance check, and the exit codes of bad render input."""
 
+import importlib
 import sys
 
 import numpy as np
@@ -12,7 +13,15 @@ from warp_fvm.cli import main
 from warp_fvm.fields import TriangleFields, nodal_forces
 from warp_fvm.mesh import signed_areas
 
-pytest.importorskip("matplotlib")
+def _installed(*modules):
+    try:
+        return all(importlib.import_module(m) for m in modules)
+    except ImportError:
+        return False
+
+
+charts = pytest.mark.skipif(not _installed("matplotlib", "imageio"),
+                            reason="pictures need the charts extra (matplotlib, imageio)")
 
 
 def _scene(duration=0.05, **over):
@@ -46,6 +55,7 @@ def run_dir(tmp_path_factory):
 
 
 # -- energy.png -----------------------------------------------------------------------------------
+@charts
 def test_energy_png_written_and_skipped(tmp_path, run_dir, capsys, monkeypatch):
     img = _image(run_dir / "energy.png")
     assert img.shape == (600, 800, 3) and _nontrivial(img)
@@ -68,6 +78,7 @@ def test_energy_png_written_and_skipped(tmp_path, run_dir, capsys, monkeypatch):
 
 
 # -- frame pictures -------------------------------------------------------------------------------
+@charts
 @pytest.mark.parametrize("field", ["energy", "von_mises", "det_f"])
 def test_render_pngs(run_dir, tmp_path, field, capsys):
     assert main(["render", str(run_dir), "--frames", "2,5", "--field", field,
@@ -78,6 +89,7 @@ def test_render_pngs(run_dir, tmp_path, field, capsys):
     assert not np.array_equal(*images)
 
 
+@charts
 def test_render_frame_selection(run_dir, tmp_path):
     """--steps names frames by step number; the default is the first, middle and last frame."""
     assert main(["render", str(run_dir), "--steps", "20", "--out", str(tmp_path / "s")]) == 0
@@ -87,6 +99,7 @@ def test_render_frame_selection(run_dir, tmp_path):
         "frame_0000_energy.png", "frame_0003_energy.png", "frame_0005_energy.png"]
 
 
+@charts
 def test_render_animation(run_dir, tmp_path):
     from PIL import Image
 
@@ -252,6 +265,10 @@ def test_usd_slab_is_closed_and_outward(tmp_path):
                      for f in faces for i in range(1, len(f) - 1))
         area = signed_areas(p[:n, :2], scene.mesh.triangles).sum()
         assert volume == pytest.approx(0.2 * area, rel=1e-6) and area > 0.9 * 3.0 * 1.5
+        if frame == 3:  # render reads the slab's bottom layer as the mesh
+            from warp_fvm.runfolder import RunFolder
+
+            np.testing.assert_array_equal(RunFolder(tmp_path).positions(3), p[:n, :2])
     colors = mesh.GetDisplayColorPrimvar()
     assert colors.GetInterpolation() == "uniform"
     from pxr import UsdGeom
@@ -271,6 +288,7 @@ def test_usd_slab_is_closed_and_outward(tmp_path):
 
 
 # -- bad input ------------------------------------------------------------------------------------
+@charts
 @pytest.mark.parametrize("args, expected", [
     (["render", "{tmp}/nowhere"], "{tmp}/nowhere: no such run folder"),
     (["render", "{tmp}"], "no run.json"),
@@ -285,7 +303,7 @@ def test_usd_slab_is_closed_and_outward(tmp_path):
     (["run", "free_compressed", "--out", "{tmp}/x", "--usd-thickness=-1"],
      "--usd-thickness: -1.0: must be"),
 ])
-def test_bad_render_input_exits_2_with_one_line(args, expected, run_dir, tmp_path, capsys):
+def test_bad_input_exits_2_with_one_line(args, expected, run_dir, tmp_path, capsys):
     fill = {"tmp": str(tmp_path), "run": str(run_dir)}
     capsys.readouterr()
     assert main([a.format(**fill) for a in args]) == 2
@@ -294,12 +312,14 @@ def test_bad_render_input_exits_2_with_one_line(args, expected, run_dir, tmp_pat
     assert not (tmp_path / "x").exists()
 
 
+@charts
 def test_render_a_run_without_usd(tmp_path, capsys):
     run_scene(_scene(0.01), "cpu", tmp_path, usd=False, plot=False)
     assert main(["render", str(tmp_path)]) == 2
     assert "beam.usd: no USD stage" in capsys.readouterr().err
 
 
+@charts
 def test_mp4_without_ffmpeg_suggests_gif(run_dir, tmp_path, capsys, monkeypatch):
     monkeypatch.setitem(sys.modules, "imageio_ffmpeg", None)
     assert main(["render", str(run_dir), "--animate", str(tmp_path / "a.mp4")]) == 2
