@@ -325,3 +325,22 @@ def test_mp4_without_ffmpeg_suggests_gif(run_dir, tmp_path, capsys, monkeypatch)
     assert main(["render", str(run_dir), "--animate", str(tmp_path / "a.mp4")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "imageio-ffmpeg" in err and ".gif" in err
+
+
+# -- examples -------------------------------------------------------------------------------------
+def test_examples_build_their_scenes(cpu):
+    import runpy
+
+    from conftest import ROOT
+
+    code = runpy.run_path(str(ROOT / "examples" / "scene_in_code.py"))
+    scene = code["tapered_scene"]()
+    assert scene.mesh.triangle_count == 128 and set(scene.mesh.sides) >= {"left", "right"}
+    sim = Simulation(scene, cpu)
+    sim.step(10)
+    sim.check(sim.diagnostics())
+    scan = runpy.run_path(str(ROOT / "examples" / "tip_deflection_scan.py"))
+    from warp_fvm import load_scene
+
+    assert scan["beam_theory"](1.0e5, load_scene("cantilever_gravity")) == pytest.approx(
+        2 * 100 * 9.81 * 1.5 * 3.0**4 / (8 * 1.0e5 / (1 - 0.09) * 1.5**3 / 12))

@@ -69,8 +69,8 @@ def energy_figure(series: dict[str, np.ndarray], scene=None):
             if 0.0 < when <= t[-1] and math.isfinite(when):
                 for ax in (top, bottom):
                     ax.axvline(when, color="0.4", linestyle=":", linewidth=1.2)
-                top.annotate(f"{what}\n{when:g} s", (when, 1.0), xycoords=("data", "axes fraction"),
-                             xytext=(3, -3), textcoords="offset points", va="top", fontsize=8)
+                top.annotate(f"{what}\n{when:g} s", (when, 0.0), xycoords=("data", "axes fraction"),
+                             xytext=(3, 3), textcoords="offset points", va="bottom", fontsize=8)
     top.set_ylabel("energy [J]")
     top.set_title(f"{scene.name}: energies" if scene is not None else "energies")
     top.legend(loc="best", fontsize=8)
