@@ -29,14 +29,15 @@ log = logging.getLogger("warp_fvm")
 
 FIGSIZE, DPI = (8.0, 4.8), 100  # 800 × 480 px: even sizes, multiples of 16 for video codecs
 ARROW_FRACTION = 0.15  # the longest arrow of a painter, as a fraction of the body's rest size
+AXES_RECT, COLORBAR_RECT = (0.09, 0.1, 0.74, 0.76), (0.86, 0.1, 0.025, 0.76)  # figure fractions
 CMAPS = {"energy": "viridis", "von_mises": "plasma", "det_f": "coolwarm"}
 
 
-def _figure(figsize=FIGSIZE):
+def _figure(figsize=FIGSIZE, layout="constrained"):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=figsize, dpi=DPI, layout="constrained")
+    fig = Figure(figsize=figsize, dpi=DPI, layout=layout)
     FigureCanvasAgg(fig)
     return fig
 
@@ -136,8 +137,10 @@ class FramePainter:
         pts += [d["x"] + self.f_scale * d["f"] for d in self.data.values()]
         lo, hi = np.min([p.min(axis=0) for p in pts], axis=0), np.max([p.max(axis=0) for p in pts],
                                                                      axis=0)
-        pad = 0.05 * size
-        self.limits = ((lo[0] - pad, hi[0] + pad), (lo[1] - pad, hi[1] + pad))
+        centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo) + 0.05 * size
+        ratio = (AXES_RECT[3] * FIGSIZE[1]) / (AXES_RECT[2] * FIGSIZE[0])  # axes height / width
+        half = np.maximum(half, [half[1] / ratio, half[0] * ratio])  # equal scales fill the axes
+        self.limits = tuple((c - h, c + h) for c, h in zip(centre, half))
         self._outline = boundary_edges(self.triangles)
 
     def _frame_data(self, frame: int) -> dict:
@@ -152,8 +155,10 @@ class FramePainter:
 
         d = self.data[frame]
         x, rest = d["x"], self.run.scene.mesh.vertices
-        fig = _figure()
-        ax = fig.add_subplot()
+        # Fixed axes (the limits fit their aspect ratio), so that every frame and every mesh
+        # shape has the same layout: title, arrow keys, axes, colour bar.
+        fig = _figure(layout=None)
+        ax = fig.add_axes(AXES_RECT)
         for a, b in self._outline:
             ax.plot(rest[[a, b], 0], rest[[a, b], 1], color="0.6", linestyle="--", linewidth=0.8)
         norm = TwoSlopeNorm(1.0, self.vmin, self.vmax) if self.field == "det_f" else None
@@ -162,28 +167,27 @@ class FramePainter:
                             **({} if norm else {"vmin": self.vmin, "vmax": self.vmax}),
                             edgecolors="0.25", linewidth=0.4)
         label, unit = FIELDS[self.field]
-        fig.colorbar(mesh, ax=ax, label=f"{label} [{unit}]", shrink=0.9)
+        fig.colorbar(mesh, cax=fig.add_axes(COLORBAR_RECT), label=f"{label} [{unit}]")
         if self.fixed.any():
             ax.plot(x[self.fixed, 0], x[self.fixed, 1], "s", color="0.2", markersize=3,
                     label="fixed")
-        key_length = ARROW_FRACTION * self.size / (self.limits[0][1] - self.limits[0][0])
-        for vec, scale, peak, color, name, unit, left in (
-                (d["v"], self.v_scale, self.v_max, "black", "velocity", "m/s", 0.0),
-                (d["f"], self.f_scale, self.f_max, "tab:blue", "force", "N", 0.5)):
+        for vec, scale, peak, color, name, unit, at in (
+                (d["v"], self.v_scale, self.v_max, "black", "velocity", "m/s", 0.25),
+                (d["f"], self.f_scale, self.f_max, "tab:blue", "force", "N", 0.62)):
             if scale > 0:
                 q = ax.quiver(x[:, 0], x[:, 1], scale * vec[:, 0], scale * vec[:, 1], color=color,
                               angles="xy", scale_units="xy", scale=1.0, width=0.0025,
                               headwidth=4, zorder=3)
-                # Key above the axes; with the label east of it, X is the arrow's tip.
-                ax.quiverkey(q, left + key_length, 1.025, scale * peak, f"{name} {peak:.3g} {unit}",
-                             labelpos="E", coordinates="axes", fontproperties={"size": 8})
+                # Key above the axes; with the label west of it, X is the arrow's tail.
+                ax.quiverkey(q, at, 0.905, scale * peak, f"{name} {peak:.3g} {unit}",
+                             labelpos="W", coordinates="figure", fontproperties={"size": 8})
         ax.set_xlim(*self.limits[0])
         ax.set_ylim(*self.limits[1])
         ax.set_aspect("equal")
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
-        ax.set_title(f"{self.run.scene.name}: frame {frame}, step {self.run.step(frame)}, "
-                     f"t = {d['t']:.4g} s", fontsize=10, pad=18)
+        fig.suptitle(f"{self.run.scene.name}: frame {frame}, step {self.run.step(frame)}, "
+                     f"t = {d['t']:.4g} s", fontsize=10, y=0.975)
         return fig
 
     def png(self, frame: int, path: str | Path) -> Path:
