@@ -198,13 +198,23 @@ def test_vtk_flag_and_resume_keep_every_frame(tmp_path, capsys):
         calls["n"] += 1
         return calls["n"] > 3
 
-    out = tmp_path / "r"
-    part = run_scene(_scene(0.08), "cpu", out, vtk=True, checkpoint_every=2,
-                     should_stop=stop_after_3_frames, plot=False)
+    out, options = tmp_path / "r", {"vtk": True, "plot": False, "usd_thickness": 0.1,
+                                     "usd_color": "von_mises"}
+    part = run_scene(_scene(0.08), "cpu", out, checkpoint_every=2,
+                     should_stop=stop_after_3_frames, **options)
     assert part.interrupted and len(read_pvd(out / "beam.pvd")) == 4
     resume_run(out, "cpu")
     entries = read_pvd(out / "beam.pvd")
     assert [f for _, f in entries] == [f"vtk/frame_{k:04d}.vtu" for k in range(9)]
+    # The resumed slab and its colours equal those of an uninterrupted run.
+    run_scene(_scene(0.08), "cpu", tmp_path / "w", **options)
+    (stage_a, a), (stage_b, b) = (_stage_mesh(out / "beam.usd"),  # stages kept alive
+                                  _stage_mesh(tmp_path / "w" / "beam.usd"))
+    for attr_a, attr_b in ((a.GetPointsAttr(), b.GetPointsAttr()),
+                           (a.GetDisplayColorPrimvar(), b.GetDisplayColorPrimvar())):
+        times = attr_a.GetTimeSamples()
+        assert times == attr_b.GetTimeSamples() and np.allclose(times, range(9))
+        assert all(np.array_equal(attr_a.Get(t), attr_b.Get(t)) for t in times)
     assert main(["run", "free_compressed", "--out", str(tmp_path / "c"), "--vtk", "--no-plot",
                  "--set", "time.duration=0.02"]) == 0
     assert len(read_pvd(tmp_path / "c" / "free_compressed.pvd")) == 3
