@@ -12,6 +12,7 @@ from warp_fvm import Simulation, parse_scene, run_scene
 from warp_fvm.cli import main
 from warp_fvm.fields import TriangleFields, nodal_forces
 from warp_fvm.mesh import signed_areas
+from warp_fvm.plots import write_energy_plot
 
 def _installed(*modules):
     try:
@@ -68,6 +69,8 @@ def test_energy_png_written_and_skipped(tmp_path, run_dir, capsys, monkeypatch):
     assert not (tmp_path / "b" / "energy.png").exists()
     run_scene(_scene(0.01), "cpu", tmp_path / "c", plot=False)
     assert not (tmp_path / "c" / "energy.png").exists()
+    (tmp_path / "c" / "series.csv").write_text("step,time\n")  # no rows: nothing to draw
+    assert write_energy_plot(tmp_path / "c") is None
     # Without matplotlib: the run succeeds, energy.png is skipped with a warning.
     monkeypatch.setitem(sys.modules, "matplotlib", None)
     capsys.readouterr()

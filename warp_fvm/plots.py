@@ -100,9 +100,14 @@ def write_energy_plot(out_dir: str | Path, scene=None) -> Path | None:
         log.warning("energy.png skipped: matplotlib is not installed "
                     "(pip install 'warp-fvm[charts]')")
         return None
-    if not (out_dir / "series.csv").exists():
+    series = out_dir / "series.csv"
+    try:
+        if not series.exists() or len(read_series(series)["step"]) == 0:
+            return None
+        return energy_plot(series, out_dir / "energy.png", scene)
+    except (OSError, ValueError) as exc:  # the run's results stand without their picture
+        log.warning(f"energy.png not drawn: {exc}")
         return None
-    return energy_plot(out_dir / "series.csv", out_dir / "energy.png", scene)
 
 
 # -- frame pictures -------------------------------------------------------------------------------
