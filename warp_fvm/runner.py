@@ -36,6 +36,7 @@ class RunResult:
     frames: list[Frame]
     wall_time: float  # [s], stepping, diagnostics and outputs
     critical_dt: float  # predicted largest stable explicit step [s]
+    method: str  # the explicit method critical_dt is for
     out_dir: Path | None
     files: list[Path] = field(default_factory=list)
     failure: SimulationFailure | None = None
@@ -43,6 +44,7 @@ class RunResult:
     steps_run: int = 0  # steps taken by this call (fewer than ``steps`` after a resume)
     frame_count: int = 0  # frames computed by this call (``frames`` may hold fewer)
     at_rest: bool | None = None  # with time.until_static: whether the body came to rest
+    solver: str | None = None  # implicit integrators: Newton and Krylov iteration counts
 
     @property
     def steps_per_second(self) -> float:
@@ -52,12 +54,14 @@ class RunResult:
         last = self.frames[-1]
         lines = [f"{self.scene}: {self.steps} steps, {self.frame_count} frames on {self.device} "
                  f"in {self.wall_time:.3f} s ({self.steps_per_second:,.0f} steps/s)",
-                 f"predicted critical step 2/omega_max = {self.critical_dt:.4g} s",
+                 f"predicted critical step of {self.method} = {self.critical_dt:.4g} s",
                  f"t = {last.time:.6g} s: kinetic {last.kinetic:.6g} J, elastic {last.elastic:.6g} J,"
                  f" gravity {last.gravity:.6g} J, external work {last.external_work:.6g} J,"
                  f" total {last.total:.6g} J",
                  f"min det F {last.min_det_f:.6g}, probe displacement "
                  f"({last.probe_ux:.6g}, {last.probe_uy:.6g}) m"]
+        if self.solver:
+            lines.append(self.solver)
         if self.at_rest is not None:
             lines.append("at rest (static tolerance met)" if self.at_rest else
                          "not at rest by the end of time.duration")
@@ -180,6 +184,10 @@ def _loop(sim: Simulation, outputs: _Outputs, result: RunResult, total: int, wri
     finally:
         result.wall_time = wallclock.perf_counter() - start
         result.steps, result.steps_run = sim.step_count, sim.step_count - first_step
+        stats = getattr(sim.integrator, "stats", None)
+        if stats is not None and stats.steps:
+            result.solver = str(stats)
+            log.info("%s: %s", sim.scene.name, stats)
         outputs.close()
 
 
@@ -201,8 +209,7 @@ def run_scene(scene: Scene, device=None, out_dir: str | Path | None = None, usd:
     recorded in the result (not raised) after every frame up to it has been written.
     """
     sim = Simulation(scene, device, use_graph=use_graph, deterministic=deterministic)
-    method = scene.integrator.method if scene.integrator.explicit else "symplectic_euler"
-    dt_critical = sim.model.critical_dt(method)
+    dt_critical = sim.critical_dt()
     for message in scene_warnings(sim.model, dt_critical):
         log.warning(message)
     out_dir = None if out_dir is None else Path(out_dir)
@@ -214,8 +221,8 @@ def run_scene(scene: Scene, device=None, out_dir: str | Path | None = None, usd:
         ckpt.write_run_info(out_dir, scene, {"usd": usd, "checkpoint_every": checkpoint_every,
                                              "max_steps": max_steps,
                                              "deterministic": deterministic, **options})
-    result = RunResult(scene.name, str(sim.device), 0, [], 0.0, dt_critical, out_dir,
-                       outputs.files)
+    result = RunResult(scene.name, str(sim.device), 0, [], 0.0, dt_critical,
+                       sim.explicit_method, out_dir, outputs.files)
     _loop(sim, outputs, result, total, True, checkpoint_every, out_dir, should_stop, keep_frames)
     _plot(result, scene, plot)
     return result
@@ -246,8 +253,8 @@ def resume_run(out_dir: str | Path, device=None, use_graph: bool | None = None,
                        options)
     max_steps = options.get("max_steps")
     total = sim.total_steps if max_steps is None else min(max_steps, sim.total_steps)
-    result = RunResult(scene.name, str(sim.device), 0, [], 0.0, sim.model.critical_dt(), out_dir,
-                       outputs.files)
+    result = RunResult(scene.name, str(sim.device), 0, [], 0.0, sim.critical_dt(),
+                       sim.explicit_method, out_dir, outputs.files)
     _loop(sim, outputs, result, total, False, options.get("checkpoint_every"), out_dir,
           should_stop, keep_frames)
     _plot(result, scene, options.get("plot", True))

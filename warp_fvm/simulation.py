@@ -111,9 +111,14 @@ class Simulation:
         self.step_count += n
 
     # -- reading state -------------------------------------------------------------------------
-    def _method(self) -> str:
-        method = self.scene.integrator.method
-        return method if self.integrator.explicit else "symplectic_euler"
+    @property
+    def explicit_method(self) -> str:
+        """The scene's integrator if explicit, else symplectic Euler (the limit quoted)."""
+        return self.scene.integrator.method if self.integrator.explicit else "symplectic_euler"
+
+    def critical_dt(self) -> float:
+        """Predicted largest stable step [s] of ``explicit_method``."""
+        return self.model.critical_dt(self.explicit_method)
 
     def positions(self) -> np.ndarray:
         """Positions x [m], float64, shape [vertex_count, 2]."""
@@ -189,7 +194,7 @@ class Simulation:
                 f"energy growth: total energy rose by {growth:.4g} J, more than "
                 f"{self.scene.integrator.energy_growth:g} x the largest kinetic + elastic energy "
                 f"{self._reference[1]:.4g} J (unstable time step? predicted critical step "
-                f"{self.model.critical_dt(self._method()):.4g} s, dt = {self.dt:.4g} s)",
+                f"{self.critical_dt():.4g} s, dt = {self.dt:.4g} s)",
                 frame.step, frame.time)
         if frame.min_det_f <= 0.0 and self.scene.material.model != "neo_hookean":
             det = self.det_f.numpy()

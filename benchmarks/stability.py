@@ -1,0 +1,179 @@
+"""Stability study: the largest stable time step of each integrator against mesh size.
+
+    python benchmarks/stability.py [--steps 3000] [--out docs]
+
+For the clamped 3 m × 1.5 m beam (E = 1e5 Pa, ρ = 100 kg/m³, plane strain) on meshes of
+7×2 … 56×16 cells and Poisson's ratios 0.3 and 0.45, every vertex starts with a small random
+velocity (all modes excited). A time step is *stable* when --steps steps pass the run's failure
+checks (finite state, no inverted triangle, total energy not growing by more than half the
+largest kinetic + elastic energy). The largest stable dt is bisected (to 1%) between 0.2 and 3
+times the prediction 2/ω_max (2√2/ω_max for RK4), ω_max from power iteration on M⁻¹K at rest.
+The implicit methods are then run at 50× and 100× the symplectic-Euler limit on the 14×4 mesh,
+and their probe-displacement error against a converged explicit reference is reported.
+
+Writes docs/stability.csv, docs/stability_implicit.csv and docs/stability.png.
+"""
+
+import argparse
+import csv
+import time
+from pathlib import Path
+
+import numpy as np
+
+from warp_fvm import Simulation, SimulationFailure, parse_scene
+from warp_fvm.cli import quiet_warp
+from warp_fvm.stability import critical_dt, scene_omega_max
+
+CELLS = ([7, 2], [14, 4], [28, 8], [56, 16])
+EXPLICIT = ("symplectic_euler", "verlet", "rk4")
+
+
+def scene(cells, poisson, method="symplectic_euler", dt=1e-3, steps=1000, every=100, **extra):
+    return parse_scene(dict({
+        "name": "stability", "precision": "float64",
+        "mesh": {"length": 3.0, "height": 1.5, "origin": [0.0, -0.75], "cells": cells},
+        "material": {"young": 1e5, "poisson": poisson, "density": 100.0},
+        "time": {"dt": dt, "duration": dt * steps, "output_every": every},
+        "integrator": {"method": method}, "fixed": [{"side": "left"}]}, **extra))
+
+
+def stays_bounded(sc, seed=0) -> bool:
+    sim = Simulation(sc, "cpu")
+    rng = np.random.default_rng(seed)
+    v = 1e-3 * rng.standard_normal((sim.model.vertex_count, 2))
+    v[sim.model.fixed_mask] = 0.0
+    sim.state.v.assign(v.astype(sim.model.np_scalar))
+    try:
+        while sim.step_count < sim.total_steps:
+            sim.step(sc.time.output_every)
+            sim.check(sim.diagnostics())
+    except SimulationFailure:
+        return False
+    return True
+
+
+def bisect(cells, poisson, method, predicted, steps):
+    lo, hi = 0.2 * predicted, 3.0 * predicted  # log-midpoint 0.77 p: not the prediction itself
+    if not stays_bounded(scene(cells, poisson, method, lo, steps)):
+        return float("nan")
+    while hi / lo > 1.01:
+        mid = np.sqrt(lo * hi)
+        if stays_bounded(scene(cells, poisson, method, mid, steps)):
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+def implicit_rows(poisson=0.3, cells=(14, 4)):
+    """Implicit methods far past the explicit limit: boundedness and accuracy cost."""
+    base = scene(list(cells), poisson)
+    dt_c = critical_dt(scene_omega_max(base))
+    load = {"traction": [{"side": "right", "value": [0.0, -500.0]}]}
+    duration = 2.0
+    ref = scene(list(cells), poisson, "verlet", 0.1 * dt_c, int(round(duration / (0.1 * dt_c))),
+                1, **load)
+    sim = Simulation(ref, "cpu")
+    t_ref, u_ref = [0.0], [0.0]
+    while sim.step_count < sim.total_steps:
+        sim.step(1)
+        t_ref.append(sim.time)
+        u_ref.append(sim.diagnostics().probe_uy if sim.step_count % 10 == 0 else np.nan)
+    t_ref, u_ref = np.array(t_ref), np.array(u_ref)
+    keep = np.isfinite(u_ref)
+    t_ref, u_ref = t_ref[keep], u_ref[keep]
+    rows = []
+    for method in ("implicit_euler", "implicit_midpoint"):
+        for factor in (1, 10, 50, 100):
+            dt = factor * dt_c
+            steps = max(1, int(round(duration / dt)))
+            sc = scene(list(cells), poisson, method, dt, steps, 1, **load)
+            sim = Simulation(sc, "cpu")
+            start, ok, t, u = time.perf_counter(), True, [0.0], [0.0]
+            try:
+                while sim.step_count < sim.total_steps:
+                    sim.step(1)
+                    frame = sim.diagnostics()
+                    sim.check(frame)
+                    t.append(frame.time)
+                    u.append(frame.probe_uy)
+            except SimulationFailure as exc:
+                ok, reason = False, str(exc)
+            err = np.sqrt(np.mean((np.array(u) - np.interp(t, t_ref, u_ref)) ** 2))
+            rows.append(dict(method=method, dt_over_explicit_limit=factor, dt=dt, bounded=ok,
+                             rms_probe_error=err, peak_reference=np.abs(u_ref).max(),
+                             newton_per_step=sim.integrator.stats.newton / max(
+                                 sim.integrator.stats.steps, 1),
+                             wall_s=time.perf_counter() - start,
+                             failure="" if ok else reason[:80]))
+    return rows
+
+
+def plot(rows, out: Path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
+    colors = dict(zip(EXPLICIT, ("C0", "C1", "C2")))
+    for ax, nu in zip(axes, (0.3, 0.45)):
+        for m in EXPLICIT:
+            sel = [r for r in rows if r["method"] == m and r["poisson"] == nu]
+            h = [r["h"] for r in sel]
+            ax.loglog(h, [r["measured_dt"] for r in sel], "o", color=colors[m], label=f"{m} measured")
+            ax.loglog(h, [r["predicted_dt"] for r in sel], "-", color=colors[m], alpha=0.6,
+                      label=f"{m} predicted")
+        ax.set_title(f"Poisson's ratio {nu}")
+        ax.set_xlabel("cell width h [m]")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].set_ylabel("largest stable dt [s]")
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "stability.png", dpi=120)
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--steps", type=int, default=3000)
+    p.add_argument("--out", type=Path, default=Path("docs"))
+    a = p.parse_args()
+    quiet_warp()
+    a.out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    print(f"{'method':>17} {'nu':>5} {'cells':>8} {'h [m]':>7} {'predicted':>10} {'measured':>10}"
+          f" {'ratio':>6}")
+    for nu in (0.3, 0.45):
+        for cells in CELLS:
+            omega = scene_omega_max(scene(cells, nu))
+            for m in EXPLICIT:
+                pred = critical_dt(omega, m)
+                meas = bisect(cells, nu, m, pred, a.steps)
+                rows.append(dict(method=m, poisson=nu, cells=f"{cells[0]}x{cells[1]}",
+                                 h=3.0 / cells[0], omega_max=omega, predicted_dt=pred,
+                                 measured_dt=meas, ratio=meas / pred))
+                print(f"{m:>17} {nu:>5} {rows[-1]['cells']:>8} {3.0 / cells[0]:>7.4f} "
+                      f"{pred:>10.4e} {meas:>10.4e} {meas / pred:>6.3f}", flush=True)
+    with open(a.out / "stability.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    plot(rows, a.out)
+    imp = implicit_rows()
+    print(f"\n{'method':>17} {'dt/limit':>8} {'bounded':>8} {'rms err [m]':>12} {'Newton/step':>11}"
+          f" {'wall [s]':>8}")
+    for r in imp:
+        print(f"{r['method']:>17} {r['dt_over_explicit_limit']:>8} {str(r['bounded']):>8} "
+              f"{r['rms_probe_error']:>12.4e} {r['newton_per_step']:>11.2f} {r['wall_s']:>8.2f}"
+              f"  {r['failure']}")
+    print(f"(reference peak |probe uy| = {imp[0]['peak_reference']:.4f} m)")
+    with open(a.out / "stability_implicit.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(imp[0]))
+        w.writeheader()
+        w.writerows(imp)
+    print(f"wrote {a.out}/stability.csv, stability_implicit.csv, stability.png")
+
+
+if __name__ == "__main__":
+    main()
