@@ -129,3 +129,33 @@ def test_module_entry_point_no_traceback(tmp_path):
 def test_scenes_command(capsys):
     assert main(["scenes"]) == 0
     assert "cantilever_gravity" in capsys.readouterr().out
+
+
+def test_progress_line_on_a_terminal():
+    import io
+
+    from warp_fvm.progress import Progress
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    out = Tty()
+    p = Progress(out, delay=0.0, interval=0.0)
+    for step in range(0, 1001, 100):
+        p(step, 1000)
+    p.close()
+    text = out.getvalue()
+    assert "100.0%" in text and "steps/s" in text and "ETA" in text and text.endswith("\n")
+    silent = io.StringIO()  # not a terminal: nothing
+    q = Progress(silent, delay=0.0, interval=0.0)
+    q(0, 10)
+    q(5, 10)
+    q.close()
+    assert silent.getvalue() == ""
+
+
+def test_quiet_prints_no_summary(tmp_path, capsys):
+    assert main(["run", "free_compressed", "--out", str(tmp_path / "o"), "--quiet", "--no-usd",
+                 "--no-plot", "--set", "time.duration=0.02"]) == 0
+    assert capsys.readouterr().out == ""

@@ -22,6 +22,8 @@ EXIT_OK, EXIT_INPUT, EXIT_FAILED, EXIT_INTERRUPTED = 0, 2, 3, 130
 def _add_device_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--device", default="cpu", help="Warp device: cpu, cuda or cuda:N "
                                                    "(default: cpu)")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress line and no summary (warnings and errors still print)")
     p.add_argument("--no-graph", action="store_true",
                    help="launch kernels one by one instead of replaying a captured graph")
 
@@ -144,8 +146,9 @@ class _StopFlag:
             signal.signal(s, handler)
 
 
-def _report(result, source: str) -> int:
-    print(result.summary())
+def _report(result, source: str, quiet: bool = False) -> int:
+    if not quiet:
+        print(result.summary())
     if result.failure is not None:
         print(f"error: {source}: simulation failed at {result.failure}", file=sys.stderr)
         return EXIT_FAILED
@@ -173,25 +176,38 @@ def cmd_run(args) -> int:
     scene = load_scene(args.scene, args.overrides)
     device = _device(args.device)
     out = args.out if args.out is not None else Path("out") / scene.name
+    progress = _progress(args)
     with _StopFlag() as stop:
         result = run_scene(scene, device, out, usd=not args.no_usd,
                            use_graph=False if args.no_graph else None,
                            checkpoint_every=args.checkpoint_every, should_stop=stop,
+                           on_frame=progress,
                            deterministic=args.deterministic, keep_frames=False, vtk=args.vtk,
                            usd_thickness=args.usd_thickness,
                            usd_color=None if args.usd_color == "none" else args.usd_color,
                            plot=not args.no_plot)
-    return _report(result, scene.source)
+    if progress is not None:
+        progress.close()
+    return _report(result, scene.source, args.quiet)
+
+
+def _progress(args):
+    from .progress import Progress
+
+    return None if args.quiet else Progress()
 
 
 def cmd_resume(args) -> int:
     from .runner import resume_run
 
     device = _device(args.device)
+    progress = _progress(args)
     with _StopFlag() as stop:
         result = resume_run(args.dir, device, use_graph=False if args.no_graph else None,
-                            should_stop=stop, keep_frames=False)
-    return _report(result, str(args.dir))
+                            should_stop=stop, on_frame=progress, keep_frames=False)
+    if progress is not None:
+        progress.close()
+    return _report(result, str(args.dir), args.quiet)
 
 
 def cmd_scenes(_args) -> int:

@@ -142,7 +142,7 @@ class _Outputs:
 
 def _loop(sim: Simulation, outputs: _Outputs, result: RunResult, total: int, write_first: bool,
           checkpoint_every: int | None, out_dir: Path | None, should_stop,
-          keep_frames: bool) -> None:
+          keep_frames: bool, on_frame=None) -> None:
     every = sim.scene.time.output_every
     frames, first_step = result.frames, sim.step_count
     saving = checkpoint_every is not None and out_dir is not None
@@ -157,6 +157,8 @@ def _loop(sim: Simulation, outputs: _Outputs, result: RunResult, total: int, wri
         frames.append(frame)
         result.frame_count += 1
         outputs.write(sim, frame)
+        if on_frame is not None:
+            on_frame(sim.step_count, total)
         sim.check(frame)
         if static and sim.at_rest(frame, sim.scene.time.static_tolerance):
             result.at_rest = True
@@ -193,7 +195,7 @@ def _loop(sim: Simulation, outputs: _Outputs, result: RunResult, total: int, wri
 
 def run_scene(scene: Scene, device=None, out_dir: str | Path | None = None, usd: bool = True,
               use_graph: bool | None = None, max_steps: int | None = None,
-              checkpoint_every: int | None = None, should_stop=None,
+              checkpoint_every: int | None = None, should_stop=None, on_frame=None,
               flush_seconds: float = 5.0, deterministic: bool = False,
               keep_frames: bool = True, vtk: bool = False, usd_thickness: float = 0.0,
               usd_color: str | None = None, plot: bool = True) -> RunResult:
@@ -223,7 +225,8 @@ def run_scene(scene: Scene, device=None, out_dir: str | Path | None = None, usd:
                                              "deterministic": deterministic, **options})
     result = RunResult(scene.name, str(sim.device), 0, [], 0.0, dt_critical,
                        sim.explicit_method, out_dir, outputs.files)
-    _loop(sim, outputs, result, total, True, checkpoint_every, out_dir, should_stop, keep_frames)
+    _loop(sim, outputs, result, total, True, checkpoint_every, out_dir, should_stop, keep_frames,
+          on_frame)
     _plot(result, scene, plot)
     return result
 
@@ -239,7 +242,7 @@ def _plot(result: RunResult, scene: Scene, plot: bool) -> None:
 
 
 def resume_run(out_dir: str | Path, device=None, use_graph: bool | None = None,
-               should_stop=None, flush_seconds: float = 5.0,
+               should_stop=None, on_frame=None, flush_seconds: float = 5.0,
                keep_frames: bool = True) -> RunResult:
     """Continue the run in ``out_dir`` from its last checkpoint, with the same scene and options."""
     out_dir = Path(out_dir)
@@ -256,6 +259,6 @@ def resume_run(out_dir: str | Path, device=None, use_graph: bool | None = None,
     result = RunResult(scene.name, str(sim.device), 0, [], 0.0, sim.critical_dt(),
                        sim.explicit_method, out_dir, outputs.files)
     _loop(sim, outputs, result, total, False, options.get("checkpoint_every"), out_dir,
-          should_stop, keep_frames)
+          should_stop, keep_frames, on_frame)
     _plot(result, scene, options.get("plot", True))
     return result
