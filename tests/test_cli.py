@@ -88,6 +88,7 @@ def test_crush_fails_with_exit_3_and_keeps_frames(tmp_path, cpu, capsys):
     (["--set", "material.yung=1"], "material.yung: unknown key (did you mean 'young'?)"),
     (["--set", "broken"], "--set"),
     (["--device", "cuda:7"], "--device"),
+    (["--assembly", "gather", "--set", 'integrator.method="rk4"'], "--assembly"),
 ])
 def test_bad_input_exits_2(args, words, tmp_path, capsys):
     out = tmp_path / "o"

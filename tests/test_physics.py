@@ -256,3 +256,29 @@ def test_damping_dissipates_and_until_static_stops(cpu):
     # The static deflection does not depend on the damping used to reach it.
     other = run_scene(parse_scene(dict(static, damping={"mass": 40.0})), cpu)
     assert other.frames[-1].probe_uy == pytest.approx(result.frames[-1].probe_uy, rel=1e-4)
+
+
+@pytest.mark.parametrize("model", ["stvk", "neo_hookean"])
+def test_gather_assembly_matches_atomic_scatter(cpu, model):
+    """The fused gather step equals the scatter step to round-off, with graphs of odd length."""
+    data = beam(traction=[{"side": "right", "value": [0.0, -800.0], "stop": 0.02}],
+                gravity={"acceleration": [0.0, -9.81]}, mesh__diagonal="alternate")
+    data["material"]["model"] = model
+    scene = parse_scene(data)
+    a = Simulation(scene, cpu)
+    b = Simulation(scene, cpu, assembly="gather")
+    c = Simulation(scene, cpu, assembly="gather", use_graph=False)
+    for n in (7, 7, 10, 3, 7):
+        for sim in (a, b, c):
+            sim.step(n)
+    assert np.array_equal(b.positions(), c.positions())  # graph replay = direct launches
+    np.testing.assert_allclose(b.positions(), a.positions(), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.velocities(), a.velocities(), rtol=0, atol=1e-9)
+    fa, fb = a.diagnostics(), b.diagnostics()
+    assert fb.external_work == pytest.approx(fa.external_work, rel=1e-10)
+    assert fb.total == pytest.approx(fa.total, rel=1e-9, abs=1e-9)
+
+
+def test_gather_only_for_symplectic_euler(cpu):
+    with pytest.raises(ValueError, match="gather assembly"):
+        Simulation(parse_scene(beam(integrator={"method": "verlet"})), cpu, assembly="gather")

@@ -83,6 +83,11 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--checkpoint-every", type=int, default=None, metavar="N",
                      help="save the full state every N output frames (and on interruption), "
                           "so that 'warp-fvm resume DIR' can continue the run")
+    run.add_argument("--assembly", choices=("atomic", "gather"), default="atomic",
+                     help="nodal force assembly: 'atomic' (per-triangle scatter with atomics, "
+                          "two kernels per step) or 'gather' (one fused kernel per step, each "
+                          "vertex sums its triangles in a fixed order: deterministic on CUDA; "
+                          "symplectic_euler only)")
     run.add_argument("--deterministic", action="store_true",
                      help="bit-exact repeats on CUDA (Warp's deterministic atomics; slower). "
                           "CPU runs are deterministic anyway")
@@ -174,6 +179,9 @@ def cmd_run(args) -> int:
         raise SceneError(f"unknown field (choose none, {', '.join(FIELDS)})", "--usd-color",
                          None, args.usd_color)
     scene = load_scene(args.scene, args.overrides)
+    if args.assembly == "gather" and scene.integrator.method != "symplectic_euler":
+        raise SceneError(f"is implemented for symplectic_euler only, not "
+                         f"{scene.integrator.method}", "--assembly", None, "gather")
     device = _device(args.device)
     out = args.out if args.out is not None else Path("out") / scene.name
     progress = _progress(args)
@@ -185,7 +193,7 @@ def cmd_run(args) -> int:
                            deterministic=args.deterministic, keep_frames=False, vtk=args.vtk,
                            usd_thickness=args.usd_thickness,
                            usd_color=None if args.usd_color == "none" else args.usd_color,
-                           plot=not args.no_plot)
+                           plot=not args.no_plot, assembly=args.assembly)
     if progress is not None:
         progress.close()
     return _report(result, scene.source, args.quiet)

@@ -114,8 +114,24 @@ INTEGRATORS = {c.name: c for c in (SymplecticEuler, Verlet, RK4, ImplicitEuler,
 EXPLICIT = tuple(name for name, c in INTEGRATORS.items() if c.explicit)
 
 
-def make_integrator(spec):
-    """An integrator from a scene's ``IntegratorSpec`` (or a method name)."""
+ASSEMBLIES = ("atomic", "gather")
+
+
+def make_integrator(spec, assembly: str = "atomic"):
+    """An integrator from a scene's ``Integrator`` spec (or a method name).
+
+    assembly: ``atomic`` (per-triangle scatter with atomics) or ``gather`` (one fused,
+    deterministic kernel per step; symplectic Euler only).
+    """
+    method = spec if isinstance(spec, str) else spec.method
+    if assembly == "gather":
+        if method != "symplectic_euler":
+            raise ValueError(f"gather assembly is implemented for symplectic_euler, not {method}")
+        from .gather import GatherSymplecticEuler
+
+        return GatherSymplecticEuler()
+    if assembly != "atomic":
+        raise ValueError(f"assembly must be one of {ASSEMBLIES}, got {assembly!r}")
     if isinstance(spec, str):
         return INTEGRATORS[spec]()
     cls = INTEGRATORS[spec.method]

@@ -95,6 +95,27 @@ def make_kernels(scalar, model: str = "stvk", deterministic: bool = False) -> Si
         if t >= w[0] and t < w[1]:
             wp.atomic_add(loads.f_ext, loads.vertex[k], loads.force[k])
 
+    @wp.func
+    def euler_velocity(nodes: Nodes, loads: Loads, dt: scalar, i: int, force: vec2, v: vec2):
+        """v_new = (v + Δt ((f + f_ext)/M + g)) / (1 + c Δt) (g and 1/M zero on fixed vertices);
+        reads and clears f_ext, adds Δt f_ext · v_new to the external work, advances the clock
+        (thread 0)."""
+        w = nodes.inv_mass[i]
+        fe = vec2()
+        if loads.active != 0:
+            fe = loads.f_ext[i]
+            loads.f_ext[i] = vec2()
+        gravity = vec2()
+        if w > scalar(0.0):
+            gravity = nodes.gravity
+        v_new = (v + dt * (w * (force + fe) + gravity)) / (scalar(1.0) + dt * nodes.damping)
+        if loads.active != 0:
+            if fe[0] != scalar(0.0) or fe[1] != scalar(0.0):
+                wp.atomic_add(loads.work, 0, wp.float64(dt * wp.dot(fe, v_new)))
+        if i == 0:
+            loads.clock[0] = loads.clock[0] + 1
+        return v_new
+
     @wp.kernel(module="unique", module_options=options)
     def symplectic_euler(nodes: Nodes, loads: Loads, dt: scalar, x: wp.array(dtype=vec2),
                          v: wp.array(dtype=vec2), f: wp.array(dtype=vec2),
@@ -107,24 +128,10 @@ def make_kernels(scalar, model: str = "stvk", deterministic: bool = False) -> Si
         External work W += Δt f_ext · v_new, exact for a force constant over the step.
         """
         i = wp.tid()
-        w = nodes.inv_mass[i]
-        force = f[i]
-        fe = vec2()
-        if loads.active != 0:
-            fe = loads.f_ext[i]
-            loads.f_ext[i] = vec2()
-        gravity = vec2()
-        if w > scalar(0.0):
-            gravity = nodes.gravity
-        v_new = (v[i] + dt * (w * (force + fe) + gravity)) / (scalar(1.0) + dt * nodes.damping)
+        v_new = euler_velocity(nodes, loads, dt, i, f[i], v[i])
         x_out[i] = x[i] + dt * v_new
         v_out[i] = v_new
         f[i] = vec2()
-        if loads.active != 0:
-            if fe[0] != scalar(0.0) or fe[1] != scalar(0.0):
-                wp.atomic_add(loads.work, 0, wp.float64(dt * wp.dot(fe, v_new)))
-        if i == 0:
-            loads.clock[0] = loads.clock[0] + 1
 
     @wp.kernel(module="unique", module_options=options)
     def element_diagnostics(e: Elements, x: wp.array(dtype=vec2),
@@ -155,5 +162,6 @@ def make_kernels(scalar, model: str = "stvk", deterministic: bool = False) -> Si
         scalar=scalar, vec2=vec2, mat22=mat22, Elements=Elements, Nodes=Nodes, Loads=Loads,
         elastic_forces=elastic_forces, apply_tractions=apply_tractions,
         symplectic_euler=symplectic_euler, element_diagnostics=element_diagnostics,
+        euler_velocity=euler_velocity, deformation_gradient=deformation_gradient, law=law,
         node_diagnostics=node_diagnostics,
     )

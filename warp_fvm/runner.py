@@ -198,7 +198,8 @@ def run_scene(scene: Scene, device=None, out_dir: str | Path | None = None, usd:
               checkpoint_every: int | None = None, should_stop=None, on_frame=None,
               flush_seconds: float = 5.0, deterministic: bool = False,
               keep_frames: bool = True, vtk: bool = False, usd_thickness: float = 0.0,
-              usd_color: str | None = None, plot: bool = True) -> RunResult:
+              usd_color: str | None = None, plot: bool = True,
+              assembly: str = "atomic") -> RunResult:
     """Simulate ``scene`` for its duration (or ``max_steps``), writing outputs into ``out_dir``.
 
     Besides series.csv: ``usd`` the stage (``usd_thickness`` [m] > 0 extrudes it to a slab,
@@ -210,7 +211,8 @@ def run_scene(scene: Scene, device=None, out_dir: str | Path | None = None, usd:
     The output folder is created only once the model is built. A ``SimulationFailure`` is
     recorded in the result (not raised) after every frame up to it has been written.
     """
-    sim = Simulation(scene, device, use_graph=use_graph, deterministic=deterministic)
+    sim = Simulation(scene, device, use_graph=use_graph, deterministic=deterministic,
+                     assembly=assembly)
     dt_critical = sim.critical_dt()
     for message in scene_warnings(sim.model, dt_critical):
         log.warning(message)
@@ -222,7 +224,8 @@ def run_scene(scene: Scene, device=None, out_dir: str | Path | None = None, usd:
     if out_dir is not None:  # run.json: how to rebuild this run (resume, render)
         ckpt.write_run_info(out_dir, scene, {"usd": usd, "checkpoint_every": checkpoint_every,
                                              "max_steps": max_steps,
-                                             "deterministic": deterministic, **options})
+                                             "deterministic": deterministic,
+                                             "assembly": assembly, **options})
     result = RunResult(scene.name, str(sim.device), 0, [], 0.0, dt_critical,
                        sim.explicit_method, out_dir, outputs.files)
     _loop(sim, outputs, result, total, True, checkpoint_every, out_dir, should_stop, keep_frames,
@@ -250,7 +253,8 @@ def resume_run(out_dir: str | Path, device=None, use_graph: bool | None = None,
     scene = parse_scene(info["scene"], info.get("source", str(out_dir / ckpt.RUN_FILE)))
     options = info.get("options", {})
     sim = Simulation(scene, device, use_graph=use_graph,
-                     deterministic=options.get("deterministic", False))
+                     deterministic=options.get("deterministic", False),
+                     assembly=options.get("assembly", "atomic"))
     ckpt.load_checkpoint(out_dir, sim)
     outputs = _Outputs(scene, out_dir, options.get("usd", True), flush_seconds, sim.step_count,
                        options)

@@ -56,11 +56,12 @@ class Simulation:
     """
 
     def __init__(self, scene: Scene, device=None, use_graph: bool | None = None,
-                 deterministic: bool = False):
+                 deterministic: bool = False, assembly: str = "atomic"):
         self.scene = scene
         self.model = Model(scene, device, deterministic)
         self.device = self.model.device
-        self.integrator = make_integrator(scene.integrator)
+        self.assembly = assembly
+        self.integrator = make_integrator(scene.integrator, assembly)
         self.state = self.model.state()
         self.x0 = wp.clone(self.state.x)
         self.dt = scene.time.dt
@@ -69,7 +70,7 @@ class Simulation:
         explicit = self.integrator.explicit
         self.use_graph = explicit if use_graph is None else (use_graph and explicit)
         self._reference = None  # (total at the first frame, max kinetic + elastic so far)
-        self._graphs: dict[int, object] = {}
+        self._graphs: dict[tuple[int, int], tuple] = {}  # (steps, start buffer) -> (graph, end buffer)
         m, dev, scalar = self.model, self.device, self.model.wp_scalar
         self._sums = wp.zeros(3, dtype=wp.float64, device=dev)
         self._min_det = wp.zeros(1, dtype=scalar, device=dev)
@@ -87,7 +88,7 @@ class Simulation:
     def restart(self) -> None:
         """Rebuild the integrator's memory after the state was replaced (checkpoint restore)."""
         self._graphs.clear()
-        self.integrator = make_integrator(self.scene.integrator)
+        self.integrator = make_integrator(self.scene.integrator, self.assembly)
         self.integrator.prime(self.model, self.state)
 
     # -- stepping ------------------------------------------------------------------------------
@@ -100,12 +101,18 @@ class Simulation:
         if n <= 0:
             return
         if self.use_graph:
-            graph = self._graphs.get(n)
-            if graph is None:
+            # Double-buffered integrators (gather) start from one of two buffers: a graph is
+            # recorded per start buffer, and replaying it leaves the other one current if n is odd.
+            parity = getattr(self.integrator, "parity", 0)
+            entry = self._graphs.get((n, parity))
+            if entry is None:
                 with wp.ScopedCapture(device=self.device) as capture:
                     self._launch_steps(n)
-                graph = self._graphs[n] = capture.graph
-            wp.capture_launch(graph)
+                entry = self._graphs[(n, parity)] = (capture.graph,
+                                                     getattr(self.integrator, "parity", 0))
+            elif hasattr(self.integrator, "set_parity"):
+                self.integrator.set_parity(entry[1])
+            wp.capture_launch(entry[0])
         else:
             self._launch_steps(n)
         self.step_count += n
