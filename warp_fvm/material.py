@@ -67,6 +67,12 @@ def material_funcs(scalar, model: str = "stvk") -> SimpleNamespace:
         return lam * wp.trace(e) * eye() + two * mu * e
 
     @wp.func
+    def hooke_energy(e: mat22, lam: scalar, mu: scalar):
+        """½ λ tr(e)² + μ e : e (e symmetric, so e : e = tr(e²))."""
+        tr = wp.trace(e)
+        return half * lam * tr * tr + mu * wp.ddot(e, e)
+
+    @wp.func
     def green_strain(F: mat22):
         """E = ½ (Fᵀ F − I)."""
         return half * (wp.transpose(F) @ F - eye())
@@ -78,10 +84,8 @@ def material_funcs(scalar, model: str = "stvk") -> SimpleNamespace:
 
     @wp.func
     def stvk_energy(F: mat22, lam: scalar, mu: scalar):
-        """Ψ = ½ λ tr(E)² + μ tr(E²), with tr(E²) = E : E for symmetric E."""
-        E = green_strain(F)
-        tr = wp.trace(E)
-        return half * lam * tr * tr + mu * wp.ddot(E, E)
+        """Ψ = ½ λ tr(E)² + μ tr(E²)."""
+        return hooke_energy(green_strain(F), lam, mu)
 
     @wp.func
     def stvk_dpk1(F: mat22, dF: mat22, lam: scalar, mu: scalar):
@@ -102,9 +106,7 @@ def material_funcs(scalar, model: str = "stvk") -> SimpleNamespace:
     @wp.func
     def linear_energy(F: mat22, lam: scalar, mu: scalar):
         """Ψ = ½ λ tr(ε)² + μ ε : ε."""
-        e = small_strain(F)
-        tr = wp.trace(e)
-        return half * lam * tr * tr + mu * wp.ddot(e, e)
+        return hooke_energy(small_strain(F), lam, mu)
 
     @wp.func
     def linear_dpk1(F: mat22, dF: mat22, lam: scalar, mu: scalar):
