@@ -1,0 +1,163 @@
+"""The warp_fvm explicit step written with numpy alone: the peer "a user without Warp" would write.
+
+    python benchmarks/numpy_baseline.py [--sizes 14x4,50x12,200x50] [--steps 200] [--repeats 5]
+        [--precision float32] [--dt 1e-5] [--device cpu]
+
+The same scheme as warp_fvm (README, "The scheme"), vectorised over triangles and vertices:
+
+    M_i = ρ A_i,  A_i = Σ_{e∋i} A_e / 3                median-dual mass [kg]
+    F = D D0⁻¹,   D = [x_j − x_i | x_k − x_i]          per triangle
+    E = ½(FᵀF − I),  P = F (λ tr(E) I + 2μE)            StVK, first Piola–Kirchhoff [Pa]
+    f_c += P g_c,  g_c = −A_e ∇N_c                      nodal forces [N]; g_j, g_k are A_e times
+                                                        minus the rows of D0⁻¹, g_i = −g_j − g_k
+    v ← v + Δt (f/M + g),  x ← x + Δt v                 free vertices only (fixed: 1/M = 0, no g)
+
+Tractions t [Pa] on a side add t·l/2 to each end vertex of each edge while start ≤ n Δt < stop.
+The 2 × 2 algebra is written out in components on [T] arrays and the scatter uses
+``np.bincount`` (each several times faster than batched ``@`` and ``np.add.at``), so this is a
+fair, not a naive, numpy peer. Arithmetic is in the scene's precision (float32 or float64); the
+scatter sums in float64. ``run(scene, steps)`` is the importable entry point; the script times the
+step on cantilever beams (numpy runs on the host CPU; ``--device`` is accepted for a uniform
+command line and must be ``cpu``).
+"""
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+from warp_fvm import load_scene
+from warp_fvm.mesh import signed_areas
+
+
+def lame(young, poisson, plane):
+    """(λ, μ) [Pa], plane strain or plane stress (λ* = 2λμ/(λ + 2μ))."""
+    lam = young * poisson / ((1 + poisson) * (1 - 2 * poisson))
+    mu = young / (2 * (1 + poisson))
+    return (2 * lam * mu / (lam + 2 * mu), mu) if plane == "stress" else (lam, mu)
+
+
+class NumpyFVM:
+    """State (``x`` [m], ``v`` [m/s], shape [vertex_count, 2]) and the precomputed rest data."""
+
+    def __init__(self, scene):
+        s = self.dtype = np.dtype(scene.precision)
+        mesh = scene.mesh
+        X, T = mesh.vertices, mesh.triangles
+        self.tri, self.n = T, mesh.vertex_count
+        area = signed_areas(X, T)
+        dm = np.stack([X[T[:, 1]] - X[T[:, 0]], X[T[:, 2]] - X[T[:, 0]]], axis=-1)
+        dm_inv = np.linalg.inv(dm)
+        self.g = (-area[:, None, None] * dm_inv).astype(s)  # rows g_j, g_k [m], shape [T, 2, 2]
+        # Components as contiguous [T] arrays: 2 × 2 batched matmuls are ~4× slower in numpy.
+        self.m = [np.ascontiguousarray(dm_inv[:, a, b], dtype=s) for a in (0, 1) for b in (0, 1)]
+        self.gc = [np.ascontiguousarray(self.g[:, a, b]) for a in (0, 1) for b in (0, 1)]
+        self.corner_index = np.ascontiguousarray(T.T).ravel()  # all i, then all j, then all k
+        mass = scene.material.density * np.bincount(T.ravel(), np.repeat(area / 3, 3), self.n)
+        fixed = np.zeros(self.n, bool)
+        for side in scene.fixed:
+            fixed[mesh.side_vertices(side)] = True
+        self.inv_mass = np.where(fixed, 0.0, 1.0 / mass).astype(s)[:, None]
+        gravity = np.asarray(scene.gravity or (0.0, 0.0))
+        self.gravity = np.where(fixed[:, None], 0.0, gravity[None, :]).astype(s)
+        self.lam, self.mu = (s.type(p) for p in lame(scene.material.young, scene.material.poisson,
+                                                     scene.material.plane))
+        self.tractions = []  # (start, stop, nodal force [V, 2] N)
+        for tr in scene.tractions:
+            e = mesh.sides[tr.side]
+            half = 0.5 * np.linalg.norm(X[e[:, 1]] - X[e[:, 0]], axis=1)[:, None] * tr.value
+            force = np.zeros((self.n, 2))
+            np.add.at(force, e[:, 0], half)
+            np.add.at(force, e[:, 1], half)
+            self.tractions.append((s.type(tr.start), s.type(tr.stop), force.astype(s)))
+        o = np.asarray(scene.origin)
+        x = np.where(fixed[:, None], X, o + np.asarray(scene.stretch) * (X - o))
+        v = np.where(fixed[:, None], 0.0, np.asarray(scene.velocity)[None, :])
+        self.x, self.v = x.astype(s), v.astype(s)
+        self.dt, self.step_count = s.type(scene.time.dt), 0
+
+    def forces(self, x):
+        """Elastic nodal forces [N], shape [vertex_count, 2]."""
+        p = x[self.tri]  # [T, 3, 2]
+        (ax, ay), (bx, by) = (p[:, 1] - p[:, 0]).T, (p[:, 2] - p[:, 0]).T  # columns of D
+        m00, m01, m10, m11 = self.m
+        F00, F01 = ax * m00 + bx * m10, ax * m01 + bx * m11  # F = D D0⁻¹
+        F10, F11 = ay * m00 + by * m10, ay * m01 + by * m11
+        E00 = 0.5 * (F00 * F00 + F10 * F10 - 1)  # E = ½(FᵀF − I), symmetric
+        E11 = 0.5 * (F01 * F01 + F11 * F11 - 1)
+        E01 = 0.5 * (F00 * F01 + F10 * F11)
+        tr = self.lam * (E00 + E11)
+        two_mu = 2 * self.mu
+        S00, S11, S01 = tr + two_mu * E00, tr + two_mu * E11, two_mu * E01  # S = λ tr(E) I + 2μE
+        P00, P01 = F00 * S00 + F01 * S01, F00 * S01 + F01 * S11  # P = F S
+        P10, P11 = F10 * S00 + F11 * S01, F10 * S01 + F11 * S11
+        gjx, gjy, gkx, gky = self.gc
+        fjx, fjy = P00 * gjx + P01 * gjy, P10 * gjx + P11 * gjy  # f_j = P g_j
+        fkx, fky = P00 * gkx + P01 * gky, P10 * gkx + P11 * gky  # f_k = P g_k
+        fx = np.concatenate([-(fjx + fkx), fjx, fkx])  # f_i = −(f_j + f_k)
+        fy = np.concatenate([-(fjy + fky), fjy, fky])
+        idx = self.corner_index
+        return np.stack([np.bincount(idx, fx, self.n), np.bincount(idx, fy, self.n)],
+                        axis=1).astype(self.dtype)
+
+    def step(self, n=1):
+        """Advance n symplectic Euler steps."""
+        for _ in range(n):
+            f = self.forces(self.x)
+            t = self.dtype.type(self.step_count) * self.dt
+            for start, stop, force in self.tractions:
+                if start <= t < stop:
+                    f += force
+            self.v += self.dt * (self.inv_mass * f + self.gravity)
+            self.x += self.dt * self.v
+            self.step_count += 1
+
+
+def run(scene, steps):
+    """Positions [m] and velocities [m/s] (float64, [vertex_count, 2]) after ``steps`` steps."""
+    sim = NumpyFVM(scene)
+    sim.step(steps)
+    return sim.x.astype(np.float64), sim.v.astype(np.float64)
+
+
+def benchmark_scene(nx, ny, precision="float32", dt=1e-5):
+    """The clamped beam of the benchmarks (gravity, left side fixed) on nx × ny cells."""
+    return load_scene("cantilever_gravity", [f"mesh.cells=[{nx},{ny}]", f'precision="{precision}"',
+                                             f"time.dt={dt}", "time.duration=1000"])
+
+
+def seconds_per_step(scene, steps, repeats):
+    """Median wall time of one step [s] over ``repeats`` batches of ``steps``, after a warm-up."""
+    sim = NumpyFVM(scene)
+    sim.step(steps)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        sim.step(steps)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times) / steps
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--device", default="cpu", choices=["cpu"])
+    p.add_argument("--sizes", default="14x4,50x12,200x50")
+    p.add_argument("--steps", type=int, default=200)
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--precision", default="float32")
+    p.add_argument("--dt", type=float, default=1e-5)
+    a = p.parse_args()
+    print(f"numpy {np.__version__} on the host CPU, {a.precision}")
+    print(f"{'cells':>10} {'triangles':>10} {'us/step':>10} {'steps/s':>12} {'tri-steps/s':>12}")
+    for size in a.sizes.split(","):
+        nx, ny = (int(s) for s in size.split("x"))
+        scene = benchmark_scene(nx, ny, a.precision, a.dt)
+        per_step = seconds_per_step(scene, a.steps, a.repeats)
+        tris = scene.mesh.triangle_count
+        print(f"{size:>10} {tris:>10} {per_step * 1e6:>10.2f} {1 / per_step:>12,.0f} "
+              f"{tris / per_step:>12.3g}")
+
+
+if __name__ == "__main__":
+    main()
