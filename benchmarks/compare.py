@@ -1,0 +1,211 @@
+"""The "same run" table: warp_fvm against its peers, same mesh, same dt, same number of steps.
+
+    python benchmarks/compare.py [--device cpu] [--sizes 14x4,50x12,100x25,200x50,400x250]
+        [--precision float32] [--dt 1e-5] [--steps N] [--repeats 5] [--peers numpy,newton]
+        [--newton-python .venv-newton/bin/python] [--copy-mib 256]
+        [--csv out/compare.csv] [--png out/compare.png]
+
+For each rectangle mesh (the clamped beam of the benchmarks: gravity, left side fixed) it times
+
+* ``ours``: ``warp_fvm.Simulation`` on ``--device``, a batch of steps replayed from one graph;
+* ``numpy``: ``benchmarks/numpy_baseline.py``, the same scheme in numpy (always the host CPU);
+* ``newton``: ``benchmarks/newton_peer.py``, Newton's ``SolverSemiImplicit`` on the same mesh
+  (float32; another membrane law, so speed only). Imported here if ``newton`` is importable,
+  else run as a subprocess under ``--newton-python``, else skipped;
+* ``floor``: the fewest bytes a step must move over the device's measured copy bandwidth.
+
+Each batch is ``steps`` steps (by default 4e6 / triangles, clamped to [20, 2000], even), the same
+for every implementation; warm-up (compiling, capturing, one batch) is excluded and the median of
+``--repeats`` batches is reported. ``ours/this`` is ours' steps/s over that row's; on the floor row
+it is the fraction of the bandwidth floor that ours reaches.
+
+Bandwidth: the median time of ``wp.copy`` between two arrays of ``--copy-mib`` MiB; a copy
+reads and writes every byte, so bandwidth = 2 · size / time [B/s].
+
+Floor count, per step, with s the scalar size (4 B in float32) and indices int32: every vertex
+reads x and v and writes them back (8 s) and reads 1/M (s); every triangle reads its 3 indices
+(12 B) and its rest data, D0⁻¹ and A_e (5 s; the corner vectors g_j, g_k = −A_e · rows of D0⁻¹
+follow from them). So bytes ≥ 9 s · V + (12 + 5 s) · T, about 50 B per triangle in float32 (V ≈
+T/2). Gravity and the Lamé constants are negligible; a force accumulator is not counted (a fused
+gather kernel keeps forces in registers). Ours today stores g_j, g_k as well (12 + 8 s per
+triangle) and, with two kernels, also moves the force accumulator f (scattered atomically, then
+read and cleared: ≥ 4 s per vertex beyond the floor). On a CPU whose caches hold the whole working
+set, a step can beat this DRAM floor.
+"""
+
+import argparse
+import csv
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import warp as wp
+
+import numpy_baseline
+from warp_fvm import Simulation
+from warp_fvm.cli import quiet_warp
+
+HERE = Path(__file__).resolve().parent
+
+
+def default_steps(triangles):
+    """Steps per timed batch: about 4e6 triangle-steps, in [20, 2000], even."""
+    n = int(min(2000, max(20, round(4e6 / triangles))))
+    return n + n % 2
+
+
+def ours(scene, device, steps, repeats):
+    """(seconds per step [s], final state finite) of warp_fvm with graph replay."""
+    sim = Simulation(scene, device)
+    sim.step(steps)  # warm-up: compiles, captures the graph of `steps` steps
+    wp.synchronize_device(device)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        sim.step(steps)
+        wp.synchronize_device(device)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times) / steps, bool(np.isfinite(sim.positions()).all())
+
+
+def newton_runner(python):
+    """A function (scene, device, size, steps, repeats, dt) -> (s/step, mode), or None."""
+    try:
+        import newton_peer  # needs newton in this interpreter
+    except ImportError:
+        newton_peer = None
+    if newton_peer is not None:
+        def run(scene, device, size, steps, repeats, dt):
+            per_step, mode, _ = newton_peer.measure(scene, device, steps, repeats)
+            return per_step, mode
+        return run
+    if not python:
+        return None
+
+    def run_subprocess(scene, device, size, steps, repeats, dt):
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(tmp) / "newton.json"
+            env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+                [str(HERE.parent)] + [p for p in [os.environ.get("PYTHONPATH")] if p]))
+            subprocess.run([python, str(HERE / "newton_peer.py"), "--device", str(device),
+                            "--sizes", size, "--steps", str(steps), "--repeats", str(repeats),
+                            "--dt", repr(dt), "--json", str(out)], env=env, check=True,
+                           stdout=subprocess.DEVNULL)
+            row = json.loads(out.read_text())[0]
+        return row["seconds_per_step"], row["mode"]
+    return run_subprocess
+
+
+def copy_bandwidth(device, mib, repeats=10):
+    """Device copy bandwidth [B/s]: bytes read + written by ``wp.copy``, median of repeats."""
+    src = wp.ones(mib * 2**20 // 4, dtype=wp.float32, device=device)
+    dst = wp.empty_like(src)
+    wp.copy(dst, src)
+    wp.synchronize_device(device)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        wp.copy(dst, src)
+        wp.synchronize_device(device)
+        times.append(time.perf_counter() - t0)
+    return 2 * src.capacity / statistics.median(times)
+
+
+def floor_bytes(vertices, triangles, scalar_bytes):
+    """Fewest bytes a step must move (module docstring): 9 s V + (12 + 5 s) T."""
+    return 9 * scalar_bytes * vertices + (12 + 5 * scalar_bytes) * triangles
+
+
+def plot(rows, path, title):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    for impl in dict.fromkeys(r["impl"] for r in rows):
+        pts = sorted((r["triangles"], r["seconds_per_step"]) for r in rows if r["impl"] == impl)
+        ax.loglog(*zip(*pts), "--" if impl == "floor" else "o-", label=impl)
+    ax.set_xlabel("triangles")
+    ax.set_ylabel("wall time per step [s]")
+    ax.set_title(title, fontsize=9)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--sizes", default="14x4,50x12,100x25,200x50,400x250")
+    p.add_argument("--precision", default="float32", choices=["float32", "float64"])
+    p.add_argument("--dt", type=float, default=1e-5)
+    p.add_argument("--steps", type=int, help="steps per batch (default: see above)")
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--peers", default="numpy,newton")
+    p.add_argument("--newton-python", help="python with newton, used if this one lacks it")
+    p.add_argument("--copy-mib", type=int, default=256)
+    p.add_argument("--csv", type=Path, default=Path("out/compare.csv"))
+    p.add_argument("--png", type=Path, default=Path("out/compare.png"))
+    a = p.parse_args()
+    quiet_warp()
+    wp.init()
+    device = wp.get_device(a.device)
+    peers = a.peers.split(",") if a.peers else []
+    newton = newton_runner(a.newton_python) if "newton" in peers else None
+    if "newton" in peers and newton is None:
+        print("newton: not importable and no --newton-python: skipped")
+    bandwidth = copy_bandwidth(device, a.copy_mib)
+    scalar_bytes = 4 if a.precision == "float32" else 8
+    title = f"{device} ({device.name}), {a.precision}, dt = {a.dt:g} s"
+    print(title)
+    print(f"copy bandwidth {bandwidth / 1e9:.1f} GB/s (wp.copy of {a.copy_mib} MiB, median)")
+    print(f"{'cells':>9} {'triangles':>9} {'steps':>5} {'impl':>7} {'mode':>9} {'us/step':>11} "
+          f"{'steps/s':>11} {'tri-steps/s':>11} {'ours/this':>9}")
+    rows = []
+    for size in a.sizes.split(","):
+        nx, ny = (int(s) for s in size.split("x"))
+        scene = numpy_baseline.benchmark_scene(nx, ny, a.precision, a.dt)
+        tris, verts = scene.mesh.triangle_count, scene.mesh.vertex_count
+        steps = a.steps + a.steps % 2 if a.steps else default_steps(tris)
+        ours_s, finite = ours(scene, device, steps, a.repeats)
+        if not finite:
+            print(f"warning: {size}: ours ends in a non-finite state (dt too large?)")
+        found = [("ours", "graph", ours_s)]
+        if "numpy" in peers:
+            found.append(("numpy", "host cpu",
+                          numpy_baseline.seconds_per_step(scene, steps, a.repeats)))
+        if newton is not None:
+            found.append(("newton", *reversed(newton(scene, device, size, steps, a.repeats, a.dt))))
+        found.append(("floor", "bandwidth", floor_bytes(verts, tris, scalar_bytes) / bandwidth))
+        for impl, mode, per_step in found:
+            row = dict(device=str(device), name=device.name, precision=a.precision, dt=a.dt,
+                       cells=size, triangles=tris, steps=steps, impl=impl, mode=mode,
+                       seconds_per_step=per_step, steps_per_second=1 / per_step,
+                       triangle_steps_per_second=tris / per_step, ours_over_this=per_step / ours_s,
+                       copy_bandwidth_bytes_per_second=bandwidth)
+            rows.append(row)
+            print(f"{size:>9} {tris:>9} {steps:>5} {impl:>7} {mode[:9]:>9} {per_step * 1e6:>11.2f} "
+                  f"{1 / per_step:>11,.0f} {tris / per_step:>11.3g} {per_step / ours_s:>9.2f}")
+    a.csv.parent.mkdir(parents=True, exist_ok=True)
+    with open(a.csv, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    print(f"wrote {a.csv}")
+    try:
+        plot(rows, a.png, title)
+        print(f"wrote {a.png}")
+    except ImportError:
+        print("matplotlib not importable: no PNG", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()

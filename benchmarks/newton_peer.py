@@ -1,0 +1,146 @@
+"""NVIDIA Newton as a speed peer: ``SolverSemiImplicit`` on our triangle mesh, elasticity only.
+
+    .venv-newton/bin/python benchmarks/newton_peer.py [--device cpu] [--sizes 14x4,50x12,200x50]
+        [--steps 200] [--repeats 5] [--dt 1e-5] [--no-graph] [--json out/newton.json]
+
+Needs ``newton`` (written against 1.8.0) and warp_fvm importable (``PYTHONPATH=.``). The model is
+built from a warp_fvm scene: the same vertices (z = 0) and triangles, particle masses = our
+median-dual masses ρ A_i [kg], the fixed side as massless inactive particles (Newton's own
+``fix_left``), gravity [m/s²] on the others, triangles with k_mu = μ and k_lambda = λ [Pa], no
+damping, drag or lift. Particle radius 0 (no particle grid, no particle contact), triangle contact
+off, no shapes, so a step is: clear forces, the triangle kernel, the particle integrator.
+
+Newton's membrane law is its own (a Neo-Hookean-like deviatoric term plus an area penalty), not
+StVK, and it works in float32 3D vectors: compare speed, not motion. One timed batch is ``steps``
+(even, so the state buffers swap back) replayed from a graph captured with ``wp.ScopedCapture``
+(CUDA graph, or Warp's CPU graph on "cpu"); where capture fails, plain launches, and the mode
+column says which. Warm-up (compile, capture, first batch) excluded; median of ``repeats``.
+"""
+
+import argparse
+import json
+import statistics
+import time
+
+import newton
+import numpy as np
+import warp as wp
+
+from warp_fvm import load_scene
+from warp_fvm.geometry import dual_geometry
+from warp_fvm.material import lame
+
+
+class NewtonBeam:
+    """A Newton model, solver and two states built from a warp_fvm ``Scene``."""
+
+    def __init__(self, scene, device, use_graph=True):
+        self.device = wp.get_device(device)
+        mesh = scene.mesh
+        fixed = np.zeros(mesh.vertex_count, bool)
+        for side in scene.fixed:
+            fixed[mesh.side_vertices(side)] = True
+        mass = np.where(fixed, 0.0, scene.material.density * dual_geometry(mesh).dual_area)
+        active = int(newton.ParticleFlags.ACTIVE)
+        gravity = scene.gravity or (0.0, 0.0)
+        builder = newton.ModelBuilder(up_axis=newton.Axis.Y, gravity=(*gravity, 0.0))
+        n = mesh.vertex_count
+        builder.add_particles(pos=[(x, y, 0.0) for x, y in mesh.vertices.tolist()],
+                              vel=[(0.0, 0.0, 0.0)] * n, mass=mass.tolist(), radius=[0.0] * n,
+                              flags=[0 if f else active for f in fixed])
+        lam, mu = lame(scene.material.young, scene.material.poisson, scene.material.plane)
+        t = mesh.triangles
+        m = mesh.triangle_count
+        builder.add_triangles(t[:, 0], t[:, 1], t[:, 2], tri_ke=[mu] * m, tri_ka=[lam] * m,
+                              tri_kd=[0.0] * m, tri_drag=[0.0] * m, tri_lift=[0.0] * m)
+        self.model = builder.finalize(device=self.device)
+        assert self.model.particle_grid is None and self.model.tri_count == m
+        self.solver = newton.solvers.SolverSemiImplicit(self.model, enable_tri_contact=False)
+        self.state_0, self.state_1 = self.model.state(), self.model.state()
+        self.control = self.model.control()
+        self.dt = scene.time.dt
+        self.use_graph = use_graph
+        self.mode = "graph" if use_graph else "launches"
+        self._graphs = {}
+
+    def _launch(self, n):
+        for _ in range(n):
+            self.state_0.clear_forces()
+            self.solver.step(self.state_0, self.state_1, self.control, None, self.dt)
+            self.state_0, self.state_1 = self.state_1, self.state_0
+
+    def step(self, n):
+        """Advance n steps (n even); replays a captured graph of n steps where capture works."""
+        assert n % 2 == 0, "an even step count keeps state_0 the current state after a replay"
+        if self.use_graph and n not in self._graphs:
+            try:
+                with wp.ScopedCapture(device=self.device) as capture:
+                    self._launch(n)
+                self._graphs[n] = capture.graph
+            except Exception as exc:  # capture unsupported here: fall back to plain launches
+                print(f"newton_peer: graph capture failed ({exc}); plain launches")
+                self.use_graph, self.mode = False, "launches"
+        if self.use_graph:
+            wp.capture_launch(self._graphs[n])
+        else:
+            self._launch(n)
+
+    def positions(self):
+        """Particle positions [m], shape [vertex_count, 2] (z dropped)."""
+        return self.state_0.particle_q.numpy()[:, :2].astype(np.float64)
+
+
+def benchmark_scene(nx, ny, dt=1e-5):
+    """The clamped beam of the benchmarks (gravity, left side fixed) on nx × ny cells."""
+    return load_scene("cantilever_gravity", [f"mesh.cells=[{nx},{ny}]", f"time.dt={dt}",
+                                             "time.duration=1000"])
+
+
+def measure(scene, device, steps, repeats, use_graph=True):
+    """(seconds per step [s], mode, final positions finite) for one scene."""
+    beam = NewtonBeam(scene, device, use_graph)
+    beam.step(steps)  # warm-up: compiles and captures
+    wp.synchronize_device(beam.device)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        beam.step(steps)
+        wp.synchronize_device(beam.device)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times) / steps, beam.mode, bool(np.isfinite(beam.positions()).all())
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--sizes", default="14x4,50x12,200x50")
+    p.add_argument("--steps", type=int, default=200)
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--dt", type=float, default=1e-5)
+    p.add_argument("--no-graph", action="store_true")
+    p.add_argument("--json", help="write the rows as JSON to this file")
+    a = p.parse_args()
+    wp.config.log_level = wp.LOG_WARNING
+    wp.init()
+    device = wp.get_device(a.device)
+    steps = a.steps + a.steps % 2
+    print(f"newton {newton.__version__}, warp {wp.__version__}, device {device} ({device.name})")
+    print(f"{'cells':>10} {'triangles':>10} {'mode':>9} {'us/step':>10} {'steps/s':>12} "
+          f"{'tri-steps/s':>12}")
+    rows = []
+    for size in a.sizes.split(","):
+        nx, ny = (int(s) for s in size.split("x"))
+        scene = benchmark_scene(nx, ny, a.dt)
+        per_step, mode, finite = measure(scene, device, steps, a.repeats, not a.no_graph)
+        tris = scene.mesh.triangle_count
+        rows.append(dict(cells=size, triangles=tris, steps=steps, seconds_per_step=per_step,
+                         mode=mode, finite=finite, newton=newton.__version__))
+        print(f"{size:>10} {tris:>10} {mode:>9} {per_step * 1e6:>10.2f} {1 / per_step:>12,.0f} "
+              f"{tris / per_step:>12.3g}" + ("" if finite else "  (non-finite state)"))
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump(rows, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
