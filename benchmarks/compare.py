@@ -16,7 +16,9 @@ For each rectangle mesh (the clamped beam of the benchmarks: gravity, left side 
 
 Each batch is ``steps`` steps (by default 4e6 / triangles, clamped to [20, 2000], even), the same
 for every implementation; warm-up (compiling, capturing, one batch) is excluded and the median of
-``--repeats`` batches is reported. ``ours/this`` is ours' steps/s over that row's; on the floor row
+``--repeats`` batches is reported. The implementations in this process take turns batch by batch,
+so that bursts of machine noise hit them alike; Newton under ``--newton-python`` is timed apart
+(its mode ends in "/subproc"). ``ours/this`` is ours' steps/s over that row's; on the floor row
 it is the fraction of the bandwidth floor that ours reaches.
 
 Bandwidth: the median time of ``wp.copy`` between two arrays of ``--copy-mib`` MiB; a copy
@@ -60,46 +62,66 @@ def default_steps(triangles):
     return n + n % 2
 
 
-def ours(scene, device, steps, repeats):
-    """(seconds per step [s], final state finite) of warp_fvm with graph replay."""
-    sim = Simulation(scene, device)
-    sim.step(steps)  # warm-up: compiles, captures the graph of `steps` steps
-    wp.synchronize_device(device)
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        sim.step(steps)
+def synced(device, step):
+    """A timed batch: ``step()`` and wait for the device."""
+    def batch():
+        step()
         wp.synchronize_device(device)
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times) / steps, bool(np.isfinite(sim.positions()).all())
+    return batch
 
 
-def newton_runner(python):
-    """A function (scene, device, size, steps, repeats, dt) -> (s/step, mode), or None."""
+def ours_batch(scene, device, steps):
+    """(batch, sim): warp_fvm replaying one graph of ``steps`` steps, warmed up."""
+    sim = Simulation(scene, device)
+    batch = synced(device, lambda: sim.step(steps))
+    batch()  # warm-up: compiles, captures the graph
+    return batch, sim
+
+
+def numpy_batch(scene, steps):
+    sim = numpy_baseline.NumpyFVM(scene)
+    sim.step(steps)  # warm-up
+    return lambda: sim.step(steps)
+
+
+def newton_peer_module():
     try:
         import newton_peer  # needs newton in this interpreter
+        return newton_peer
     except ImportError:
-        newton_peer = None
-    if newton_peer is not None:
-        def run(scene, device, size, steps, repeats, dt):
-            per_step, mode, _ = newton_peer.measure(scene, device, steps, repeats)
-            return per_step, mode
-        return run
-    if not python:
         return None
 
-    def run_subprocess(scene, device, size, steps, repeats, dt):
-        with tempfile.TemporaryDirectory() as tmp:
-            out = Path(tmp) / "newton.json"
-            env = dict(os.environ, PYTHONPATH=os.pathsep.join(
-                [str(HERE.parent)] + [p for p in [os.environ.get("PYTHONPATH")] if p]))
-            subprocess.run([python, str(HERE / "newton_peer.py"), "--device", str(device),
-                            "--sizes", size, "--steps", str(steps), "--repeats", str(repeats),
-                            "--dt", repr(dt), "--json", str(out)], env=env, check=True,
-                           stdout=subprocess.DEVNULL)
-            row = json.loads(out.read_text())[0]
-        return row["seconds_per_step"], row["mode"]
-    return run_subprocess
+
+def newton_batch(newton_peer, scene, device, steps):
+    """(batch, mode) of the Newton peer in this process, warmed up."""
+    beam = newton_peer.NewtonBeam(scene, device)
+    batch = synced(device, lambda: beam.step(steps))
+    batch()  # warm-up: compiles, captures
+    return batch, beam.mode
+
+
+def newton_subprocess(python, device, size, steps, repeats, dt):
+    """(seconds per step, mode) of benchmarks/newton_peer.py run under another ``python``."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "newton.json"
+        path = [str(HERE.parent)] + [p for p in [os.environ.get("PYTHONPATH")] if p]
+        subprocess.run([python, str(HERE / "newton_peer.py"), "--device", str(device), "--sizes",
+                        size, "--steps", str(steps), "--repeats", str(repeats), "--dt", repr(dt),
+                        "--json", str(out)], env=dict(os.environ, PYTHONPATH=os.pathsep.join(path)),
+                       check=True, stdout=subprocess.DEVNULL)
+        row = json.loads(out.read_text())[0]
+    return row["seconds_per_step"], row["mode"]
+
+
+def interleaved_medians(batches, repeats):
+    """Median wall time [s] of each batch, the batches taking turns so machine noise hits all."""
+    times = {name: [] for name in batches}
+    for _ in range(repeats):
+        for name, batch in batches.items():
+            t0 = time.perf_counter()
+            batch()
+            times[name].append(time.perf_counter() - t0)
+    return {name: statistics.median(t) for name, t in times.items()}
 
 
 def copy_bandwidth(device, mib, repeats=10):
@@ -159,15 +181,15 @@ def main():
     wp.init()
     device = wp.get_device(a.device)
     peers = a.peers.split(",") if a.peers else []
-    newton = newton_runner(a.newton_python) if "newton" in peers else None
-    if "newton" in peers and newton is None:
+    newton_peer = newton_peer_module() if "newton" in peers else None
+    if "newton" in peers and newton_peer is None and not a.newton_python:
         print("newton: not importable and no --newton-python: skipped")
     bandwidth = copy_bandwidth(device, a.copy_mib)
     scalar_bytes = 4 if a.precision == "float32" else 8
     title = f"{device} ({device.name}), {a.precision}, dt = {a.dt:g} s"
     print(title)
     print(f"copy bandwidth {bandwidth / 1e9:.1f} GB/s (wp.copy of {a.copy_mib} MiB, median)")
-    print(f"{'cells':>9} {'triangles':>9} {'steps':>5} {'impl':>7} {'mode':>9} {'us/step':>11} "
+    print(f"{'cells':>9} {'triangles':>9} {'steps':>5} {'impl':>7} {'mode':>13} {'us/step':>11} "
           f"{'steps/s':>11} {'tri-steps/s':>11} {'ours/this':>9}")
     rows = []
     for size in a.sizes.split(","):
@@ -175,25 +197,32 @@ def main():
         scene = numpy_baseline.benchmark_scene(nx, ny, a.precision, a.dt)
         tris, verts = scene.mesh.triangle_count, scene.mesh.vertex_count
         steps = a.steps + a.steps % 2 if a.steps else default_steps(tris)
-        ours_s, finite = ours(scene, device, steps, a.repeats)
-        if not finite:
-            print(f"warning: {size}: ours ends in a non-finite state (dt too large?)")
-        found = [("ours", "graph", ours_s)]
+        batches, modes = {}, {"ours": "graph", "numpy": "host cpu"}
+        batches["ours"], sim = ours_batch(scene, device, steps)
         if "numpy" in peers:
-            found.append(("numpy", "host cpu",
-                          numpy_baseline.seconds_per_step(scene, steps, a.repeats)))
-        if newton is not None:
-            found.append(("newton", *reversed(newton(scene, device, size, steps, a.repeats, a.dt))))
-        found.append(("floor", "bandwidth", floor_bytes(verts, tris, scalar_bytes) / bandwidth))
-        for impl, mode, per_step in found:
+            batches["numpy"] = numpy_batch(scene, steps)
+        if newton_peer is not None:
+            batches["newton"], modes["newton"] = newton_batch(newton_peer, scene, device, steps)
+        seconds = {k: t / steps for k, t in interleaved_medians(batches, a.repeats).items()}
+        if newton_peer is None and "newton" in peers and a.newton_python:
+            seconds["newton"], modes["newton"] = newton_subprocess(
+                a.newton_python, device, size, steps, a.repeats, a.dt)
+            modes["newton"] += "/subproc"
+        seconds["floor"], modes["floor"] = floor_bytes(verts, tris, scalar_bytes) / bandwidth, \
+            "bandwidth"
+        if not np.isfinite(sim.positions()).all():
+            print(f"warning: {size}: ours ends in a non-finite state (dt too large?)")
+        ours_s = seconds["ours"]
+        for impl, per_step in seconds.items():
             row = dict(device=str(device), name=device.name, precision=a.precision, dt=a.dt,
-                       cells=size, triangles=tris, steps=steps, impl=impl, mode=mode,
+                       cells=size, triangles=tris, steps=steps, impl=impl, mode=modes[impl],
                        seconds_per_step=per_step, steps_per_second=1 / per_step,
                        triangle_steps_per_second=tris / per_step, ours_over_this=per_step / ours_s,
                        copy_bandwidth_bytes_per_second=bandwidth)
             rows.append(row)
-            print(f"{size:>9} {tris:>9} {steps:>5} {impl:>7} {mode[:9]:>9} {per_step * 1e6:>11.2f} "
-                  f"{1 / per_step:>11,.0f} {tris / per_step:>11.3g} {per_step / ours_s:>9.2f}")
+            print(f"{size:>9} {tris:>9} {steps:>5} {impl:>7} {modes[impl]:>13} "
+                  f"{per_step * 1e6:>11.2f} {1 / per_step:>11,.0f} {tris / per_step:>11.3g} "
+                  f"{per_step / ours_s:>9.2f}")
     a.csv.parent.mkdir(parents=True, exist_ok=True)
     with open(a.csv, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
