@@ -31,7 +31,7 @@ follow from them). So bytes ≥ 9 s · V + (12 + 5 s) · T, about 50 B per trian
 T/2). Gravity and the Lamé constants are negligible; a force accumulator is not counted (a fused
 gather kernel keeps forces in registers). Ours today stores g_j, g_k as well (12 + 8 s per
 triangle) and, with two kernels, also moves the force accumulator f (scattered atomically, then
-read and cleared: ≥ 4 s per vertex beyond the floor). On a CPU whose caches hold the whole working
+read and cleared: ≥ 6 s per vertex beyond the floor). On a CPU whose caches hold the whole working
 set, a step can beat this DRAM floor.
 """
 
