@@ -34,3 +34,37 @@ def test_cuda_detects_inversion():
         while sim.step_count < sim.total_steps:
             sim.step(10)
             sim.check(sim.diagnostics())
+
+
+@pytest.mark.parametrize("options", [dict(assembly="gather"), dict(deterministic=True)])
+def test_cuda_repeats_are_bitwise_equal(options):
+    """Gather assembly and Warp's deterministic mode give bit-exact repeats on the GPU."""
+    scene = load_scene(SCENES / "traction_release.toml", ["mesh.cells=[100,25]", "time.dt=2e-4",
+                                                          "time.duration=0.1"])
+    runs = []
+    for _ in range(2):
+        sim = Simulation(scene, "cuda:0", **options)
+        sim.step(sim.total_steps)
+        runs.append(sim.positions())
+    assert np.array_equal(runs[0], runs[1])
+
+
+def test_cuda_gather_matches_cpu():
+    scene = load_scene(SCENES / "traction_release.toml", ['precision="float64"',
+                                                          "time.duration=0.2"])
+    cpu, gpu = Simulation(scene, "cpu"), Simulation(scene, "cuda:0", assembly="gather")
+    for sim in (cpu, gpu):
+        for _ in range(7):
+            sim.step(23)  # odd graph lengths: double-buffered positions swap correctly
+    np.testing.assert_allclose(gpu.positions(), cpu.positions(), rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("method", ["verlet", "rk4", "implicit_euler"])
+def test_cuda_integrators_match_cpu(method):
+    dt = "1e-2" if method == "implicit_euler" else "1e-3"
+    scene = load_scene(SCENES / "cantilever_traction.toml", ['precision="float64"',
+                       f'integrator.method="{method}"', f"time.dt={dt}", "time.duration=0.2"])
+    cpu, gpu = Simulation(scene, "cpu"), Simulation(scene, "cuda:0")
+    for sim in (cpu, gpu):
+        sim.step(sim.total_steps)
+    np.testing.assert_allclose(gpu.positions(), cpu.positions(), rtol=0, atol=1e-7)
