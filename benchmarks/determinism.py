@@ -3,7 +3,7 @@
     python benchmarks/determinism.py [--device cuda] [--cells 200x50] [--steps 2000]
 
 Each mode runs the same scene twice from the same start (``traction_release`` on a finer mesh,
-float32) and compares the final positions bit for bit: ``atomic`` (scatter with float atomics,
+float32, dt = 0.9 × the critical step) and compares the final positions bit for bit: ``atomic`` (scatter with float atomics,
 the default), ``atomic + deterministic`` (Warp's DeterministicMode.RUN_TO_RUN) and ``gather``
 (one fused kernel, fixed summation order). Prints whether the repeats agree, their largest
 difference, and the step time of each mode (graph replay, warm-up excluded).
@@ -19,17 +19,19 @@ from warp_fvm import Simulation, load_scene
 from warp_fvm.cli import quiet_warp
 
 
-def run(device, cells, steps, deterministic, assembly):
+def run(device, cells, steps, deterministic, assembly, batch=100):
+    """Final positions after ``steps`` steps, and the median time per step of the batches."""
     nx, ny = cells
-    scene = load_scene("traction_release", [f"mesh.cells=[{nx},{ny}]", "time.dt=2e-4",
-                                            f"time.duration={steps * 2e-4}"])
+    scene = load_scene("traction_release", [f"mesh.cells=[{nx},{ny}]", 'time.dt="auto"',
+                                            "time.duration=1e3"])
     sim = Simulation(scene, device, deterministic=deterministic, assembly=assembly)
-    sim.step(100)  # warm-up: compile and capture
-    wp.synchronize_device(device)
-    start = time.perf_counter()
-    sim.step(steps - 100)
-    wp.synchronize_device(device)
-    return sim.positions(), (time.perf_counter() - start) / (steps - 100)
+    times = []
+    for _ in range(steps // batch):  # the first batch compiles and captures the graph
+        start = time.perf_counter()
+        sim.step(batch)
+        wp.synchronize_device(device)
+        times.append(time.perf_counter() - start)
+    return sim.positions(), float(np.median(times[1:])) / batch
 
 
 def main():
