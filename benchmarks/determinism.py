@@ -2,7 +2,7 @@
 
     python benchmarks/determinism.py [--device cuda] [--cells 200x50] [--steps 2000]
 
-Each mode runs the same scene twice from the same start (``traction_release`` on a finer mesh,
+Each mode runs the same scene twice from the same start (``free_compressed`` on a finer mesh,
 float32, dt = 0.9 × the critical step) and compares the final positions bit for bit: ``atomic`` (scatter with float atomics,
 the default), ``atomic + deterministic`` (Warp's DeterministicMode.RUN_TO_RUN) and ``gather``
 (one fused kernel, fixed summation order). Prints whether the repeats agree, their largest
@@ -22,7 +22,7 @@ from warp_fvm.cli import quiet_warp
 def run(device, cells, steps, deterministic, assembly, batch=100):
     """Final positions after ``steps`` steps, and the median time per step of the batches."""
     nx, ny = cells
-    scene = load_scene("traction_release", [f"mesh.cells=[{nx},{ny}]", 'time.dt="auto"',
+    scene = load_scene("free_compressed", [f"mesh.cells=[{nx},{ny}]", 'time.dt="auto"',
                                             "time.duration=1e3"])
     sim = Simulation(scene, device, deterministic=deterministic, assembly=assembly)
     times = []
