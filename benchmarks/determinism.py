@@ -3,7 +3,7 @@
     python benchmarks/determinism.py [--device cuda] [--cells 200x50] [--steps 2000]
 
 Each mode runs the same scene twice from the same start (``free_compressed`` on a finer mesh,
-float32, dt = 0.9 × the critical step) and compares the final positions bit for bit: ``atomic`` (scatter with float atomics,
+float32, dt = 0.5 × the critical step at rest) and compares the final positions bit for bit: ``atomic`` (scatter with float atomics,
 the default), ``atomic + deterministic`` (Warp's DeterministicMode.RUN_TO_RUN) and ``gather``
 (one fused kernel, fixed summation order). Prints whether the repeats agree, their largest
 difference, and the step time of each mode (graph replay, warm-up excluded).
@@ -23,7 +23,8 @@ def run(device, cells, steps, deterministic, assembly, batch=100):
     """Final positions after ``steps`` steps, and the median time per step of the batches."""
     nx, ny = cells
     scene = load_scene("free_compressed", [f"mesh.cells=[{nx},{ny}]", 'time.dt="auto"',
-                                            "time.duration=1e3"])
+                                           "integrator.safety=0.5",
+                                           "time.duration=1e3"])
     sim = Simulation(scene, device, deterministic=deterministic, assembly=assembly)
     times = []
     for _ in range(steps // batch):  # the first batch compiles and captures the graph
