@@ -30,10 +30,10 @@ def stiffness_apply(geometry: DualGeometry, triangles: np.ndarray, lam: float, m
     sigma[:, 0, 0] += lam * tr
     sigma[:, 1, 1] += lam * tr
     f = np.einsum("eab,ecb->eca", sigma, geometry.corner)  # f_c = σ g_c, [m, 3, 2]
-    Ku = np.zeros_like(u)
-    for c in range(3):
-        np.add.at(Ku, triangles[:, c], -f[:, c])
-    return Ku
+    flat = triangles.ravel()
+    n = len(u)
+    return -np.stack([np.bincount(flat, f[:, :, 0].ravel(), n),
+                      np.bincount(flat, f[:, :, 1].ravel(), n)], axis=1)
 
 
 def omega_max(geometry: DualGeometry, triangles: np.ndarray, lam: float, mu: float,
@@ -59,20 +59,27 @@ def omega_max(geometry: DualGeometry, triangles: np.ndarray, lam: float, mu: flo
     return float(np.sqrt(max(value, 0.0)))
 
 
-def element_bound(geometry: DualGeometry, lam: float, mu: float, density: float) -> float:
-    """max_e ω_e [rad/s]: an upper bound of ω_max (Irons' element eigenvalue theorem)."""
-    # Element stiffness from the linear map u_e (6) → forces (6), built column by column.
-    m = len(geometry.triangle_area)
-    K = np.zeros((m, 6, 6))
-    tri = np.tile(np.arange(3), (m, 1)) + 3 * np.arange(m)[:, None]
-    for col in range(6):
-        u = np.zeros((3 * m, 2))
-        u[tri[:, col // 2], col % 2] = 1.0
-        Ku = stiffness_apply(geometry, tri, lam, mu, u)
-        K[:, :, col] = Ku[tri].reshape(m, 6)
-    lumped = density * geometry.triangle_area / 3.0
-    eig = np.linalg.eigvalsh(0.5 * (K + np.swapaxes(K, 1, 2)))[:, -1] / lumped
-    return float(np.sqrt(eig.max()))
+def element_bound(geometry: DualGeometry, lam: float, mu: float, density: float,
+                  chunk: int = 100_000) -> float:
+    """max_e ω_e [rad/s]: an upper bound of ω_max (Irons' element eigenvalue theorem),
+    computed ``chunk`` triangles at a time to bound memory."""
+    best = 0.0
+    for start in range(0, len(geometry.triangle_area), chunk):
+        part = slice(start, start + chunk)
+        g = DualGeometry(geometry.triangle_area[part], geometry.dual_area,
+                         geometry.dm_inv[part], geometry.corner[part])
+        m = len(g.triangle_area)
+        # Element stiffness from the linear map u_e (6) → forces (6), column by column.
+        K = np.zeros((m, 6, 6))
+        tri = np.arange(3 * m).reshape(m, 3)
+        for col in range(6):
+            u = np.zeros((3 * m, 2))
+            u[tri[:, col // 2], col % 2] = 1.0
+            K[:, :, col] = stiffness_apply(g, tri, lam, mu, u)[tri].reshape(m, 6)
+        lumped = density * g.triangle_area / 3.0
+        eig = np.linalg.eigvalsh(0.5 * (K + np.swapaxes(K, 1, 2)))[:, -1] / lumped
+        best = max(best, float(eig.max()))
+    return float(np.sqrt(best))
 
 
 def scene_omega_max(scene) -> float:
@@ -91,7 +98,7 @@ def scene_omega_max(scene) -> float:
     return element_bound(geometry, lam, mu, scene.material.density)
 
 
-POWER_ITERATION_MAX_TRIANGLES = 500_000
+POWER_ITERATION_MAX_TRIANGLES = 20_000  # beyond: the element bound (about 10% conservative)
 
 
 def critical_dt(omega: float, method: str = "symplectic_euler") -> float:
