@@ -1,0 +1,301 @@
+"""A slender cantilever against beam theory: static tip deflection and first natural frequency.
+
+    python benchmarks/validation/beam.py [--quick] [--out docs]
+
+The beam: L = 10 m, h = 0.5 m (L/h = 20), plane strain, E = 1e5 Pa, ν = 0.3, ρ = 100 kg/m³, unit
+thickness; every vertex of the left end fixed (u = v = 0); a uniform traction t = −1 Pa (y) on the
+right end, i.e. an end load P = |t| h = 0.5 N/m; tip = the vertex at (L, 0). Float64, CPU.
+
+Plane strain: E' = E/(1 − ν²) (and ν' = ν/(1 − ν)); G = E/(2(1 + ν)); I = h³/12, A = h.
+
+(a) Static deflection, by dynamic relaxation (``time.until_static``, mass damping c = 2ω₁, dt =
+0.9 × the critical step, relative residual and kinetic/elastic energy below 1e-5), against the
+Timoshenko beam with shear coefficient κ = 5/6:
+
+    δ_T = P L³/(3 E' I) + P L/(κ G A).
+
+Timoshenko & Goodier's exact elasticity solution (end load distributed parabolically) gives, for
+the two usual idealisations of the clamp, δ_A = P L³/(3 E' I) (axis element horizontal at the
+wall) and δ_B = δ_A + 3 P L/(2 G A) (wall cross-section element vertical); δ_T lies between them and
+the bracket is 0.27 % wide at L/h = 20. Our clamp (the whole end fixed) and our load (uniform over
+the end edge, not parabolic) are neither: the load has the same resultant and no moment about the
+axis, so by Saint-Venant's principle it differs from the parabolic one by a self-equilibrated
+traction whose effect decays within about h of the end, changing the tip deflection by
+O(P/E) ≈ (h/L)³ relative (1e-4); the fully fixed end also stops the warping and Poisson
+contraction of the wall section, which stiffens the beam by O((h/L)²) relative. The script
+therefore also reports the mesh-converged limit (Richardson extrapolation in 1/n_y²), which
+shows how far the plane-strain continuum itself is from δ_T.
+
+(b) First natural frequency of the undamped beam under the same load applied suddenly at t = 0
+from rest: the tip oscillates about its static deflection, u(t) = a + b cos ωt + c sin ωt plus
+small higher modes; ω is the least-squares fit over three periods (a one-parameter search, with
+a, b, c linear), f₁ = ω/2π. Against Euler–Bernoulli with the Timoshenko correction:
+
+    f_EB = (1.8751²/2π) √(E' I/(ρ A L⁴)),
+    f_T  = f_EB [1 − ½ (r/L)² R (1 + E'/(κ G))],   r² = I/A,   R = L² ∫φ'²/∫φ² = 4.6478,
+
+the first-order Rayleigh-quotient correction for rotary inertia (ρI θ̇²) and shear flexibility
+(the optimal shear strain γ = −E'I w'''/(κGA)), with φ the Euler–Bernoulli clamped–free mode
+(for mode 1, ∫φ'''²/∫φ''² = ∫φ'²/∫φ²). ``timoshenko_fe_frequency`` checks it against a fine 1D
+Timoshenko finite-element model.
+
+Writes ``beam.csv`` and ``beam.png`` into --out and prints the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import functools
+import time
+from pathlib import Path
+
+import numpy as np
+
+from warp_fvm import Model, Simulation, parse_scene, run_scene
+
+LENGTH, HEIGHT, YOUNG, POISSON, DENSITY, TRACTION = 10.0, 0.5, 1.0e5, 0.3, 100.0, -1.0
+KAPPA, BETA1 = 5.0 / 6.0, 1.875104068711961
+MESHES = [("alternate", 80, 4), ("alternate", 160, 8), ("alternate", 240, 12),
+          ("alternate", 320, 16), ("alternate", 400, 20), ("right", 160, 8), ("right", 240, 12)]
+QUICK = [("alternate", 80, 4), ("alternate", 160, 8), ("right", 160, 8)]
+MODELS = ("linear", "stvk")
+
+
+def section():
+    """E', G, I, A, P of the beam (plane strain, unit thickness)."""
+    e_plane, shear = YOUNG / (1.0 - POISSON**2), YOUNG / (2.0 * (1.0 + POISSON))
+    return e_plane, shear, HEIGHT**3 / 12.0, HEIGHT, abs(TRACTION) * HEIGHT
+
+
+def mode_ratio() -> float:
+    """R = L² ∫φ'²/∫φ² of the first Euler–Bernoulli clamped–free mode (quadrature)."""
+    b = BETA1
+    s = (np.cosh(b) + np.cos(b)) / (np.sinh(b) + np.sin(b))
+    x = np.linspace(0.0, 1.0, 20001)
+    phi = np.cosh(b * x) - np.cos(b * x) - s * (np.sinh(b * x) - np.sin(b * x))
+    dphi = b * (np.sinh(b * x) + np.sin(b * x) - s * (np.cosh(b * x) - np.cos(b * x)))
+    return float(np.trapezoid(dphi**2, x) / np.trapezoid(phi**2, x))
+
+
+def theory() -> dict:
+    """Deflections [m] and frequencies [Hz] of the formulas in the module docstring."""
+    e, g, i, a, p = section()
+    d_a = p * LENGTH**3 / (3 * e * i)
+    f_eb = BETA1**2 / (2 * np.pi) * np.sqrt(e * i / (DENSITY * a * LENGTH**4))
+    r2 = i / a / LENGTH**2
+    f_t = f_eb * (1 - 0.5 * r2 * mode_ratio() * (1 + e / (KAPPA * g)))
+    return {"delta_eb": d_a, "delta_t": d_a + p * LENGTH / (KAPPA * g * a),
+            "delta_b": d_a + 1.5 * p * LENGTH / (g * a), "f_eb": f_eb, "f_t": f_t}
+
+
+def timoshenko_fe_frequency(n: int = 400) -> float:
+    """First frequency [Hz] of a 1D Timoshenko cantilever (E', κ = 5/6, rotary inertia): linear
+    elements with one-point shear integration, consistent mass; converges to f_T's exact value."""
+    e, g, i, a, _ = section()
+    le, dofs = LENGTH / n, 2 * (n + 1)  # (w, θ) per node
+    K, M = np.zeros((dofs, dofs)), np.zeros((dofs, dofs))
+    B = np.array([-1 / le, -0.5, 1 / le, -0.5])  # shear strain γ = w' − θ at the midpoint
+    kb = e * i / le * np.outer([0, 1, 0, -1], [0, 1, 0, -1])
+    m1 = le / 6 * np.array([[2.0, 1.0], [1.0, 2.0]])
+    for el in range(n):
+        idx = np.arange(2 * el, 2 * el + 4)
+        K[np.ix_(idx, idx)] += kb + KAPPA * g * a * le * np.outer(B, B)
+        M[np.ix_(idx[::2], idx[::2])] += DENSITY * a * m1
+        M[np.ix_(idx[1::2], idx[1::2])] += DENSITY * i * m1
+    K, M = K[2:, 2:], M[2:, 2:]  # clamp node 0
+    Li = np.linalg.inv(np.linalg.cholesky(M))
+    return float(np.sqrt(np.linalg.eigvalsh(Li @ K @ Li.T)[0]) / (2 * np.pi))
+
+
+def beam_scene(cells, diagonal="alternate", model="linear", dt=1e-3, duration=1.0,
+               damping=None, tolerance=1e-5, output_every=500) -> dict:
+    scene = {"name": "slender_beam", "precision": "float64",
+             "mesh": {"shape": "rectangle", "length": LENGTH, "height": HEIGHT,
+                      "origin": [0.0, -HEIGHT / 2], "cells": list(cells), "diagonal": diagonal},
+             "material": {"model": model, "young": YOUNG, "poisson": POISSON,
+                          "density": DENSITY, "plane": "strain"},
+             "time": {"dt": dt, "duration": duration, "output_every": output_every},
+             "fixed": [{"side": "left"}],
+             "traction": [{"side": "right", "value": [0.0, TRACTION]}],
+             "probe": {"point": [LENGTH, 0.0]}}
+    if damping is not None:
+        scene["damping"] = {"mass": damping}
+        scene["time"].update(until_static=True, static_tolerance=tolerance)
+    return scene
+
+
+@functools.cache
+def stable_dt(cells, diagonal, model, safety=0.9) -> float:
+    """0.9 × the predicted critical step 2/ω_max of the mesh [s]."""
+    return safety * Model(parse_scene(beam_scene(cells, diagonal, model)), "cpu").critical_dt()
+
+
+def static_deflection(cells, diagonal="alternate", model="linear", tolerance=1e-5):
+    """Tip deflection u_y [m] at rest by dynamic relaxation, and the number of steps taken."""
+    dt = stable_dt(cells, diagonal, model)
+    c = 2 * (2 * np.pi * theory()["f_t"])  # critical damping of the first mode
+    scene = parse_scene(beam_scene(cells, diagonal, model, dt, 400.0, c, tolerance))
+    result = run_scene(scene, "cpu", None, usd=False, keep_frames=False)
+    if not result.at_rest:
+        raise RuntimeError(f"{cells} {diagonal} {model}: not at rest after {result.steps} steps")
+    return result.frames[-1].probe_uy, result.steps
+
+
+def fit_frequency(t: np.ndarray, u: np.ndarray, guess: float) -> tuple[float, float]:
+    """(f, a): least-squares fit of u ≈ a + b cos 2πft + c sin 2πft, f within ±25 % of guess."""
+    def misfit(f):
+        w = 2 * np.pi * f
+        basis = np.column_stack([np.ones_like(t), np.cos(w * t), np.sin(w * t)])
+        coef, *_ = np.linalg.lstsq(basis, u, rcond=None)
+        return float(np.sum((basis @ coef - u) ** 2)), coef[0]
+
+    grid = np.linspace(0.75 * guess, 1.25 * guess, 201)
+    k = int(np.argmin([misfit(f)[0] for f in grid]))
+    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
+    for _ in range(60):  # golden-section refinement
+        m1, m2 = hi - 0.618 * (hi - lo), lo + 0.618 * (hi - lo)
+        lo, hi = (lo, m2) if misfit(m1)[0] < misfit(m2)[0] else (m1, hi)
+    f = 0.5 * (lo + hi)
+    return f, misfit(f)[1]
+
+
+def natural_frequency(cells, diagonal="alternate", model="linear", periods=3.0,
+                      samples_per_period=100):
+    """First frequency [Hz] from the undamped tip history after a sudden constant load, the fitted
+    mean tip deflection [m], and the (t, u_y) history."""
+    guess = theory()["f_t"]
+    dt = stable_dt(cells, diagonal, model)
+    every = max(1, int(round(1.0 / (guess * samples_per_period * dt))))
+    scene = parse_scene(beam_scene(cells, diagonal, model, dt, 2 * periods / guess))
+    sim = Simulation(scene, "cpu")
+    t, u = [0.0], [0.0]
+    while t[-1] < periods / guess:
+        sim.step(every)
+        frame = sim.diagnostics()
+        t.append(frame.time)
+        u.append(frame.probe_uy)
+    t, u = np.array(t), np.array(u)
+    f, mean = fit_frequency(t, u, guess)
+    return f, mean, (t, u)
+
+
+def richardson(ny, values):
+    """Limit of values ≈ v∞ + C/n_y² (least squares over the given meshes)."""
+    basis = np.column_stack([np.ones(len(ny)), 1.0 / np.asarray(ny, float) ** 2])
+    return float(np.linalg.lstsq(basis, np.asarray(values), rcond=None)[0][0])
+
+
+def plot(rows, th, limits, path):
+    """Deflection and frequency over the meshes, as ratios to theory and as errors (log-log)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a1, a2, a3) = plt.subplots(1, 3, figsize=(15, 4.4))
+    for model, marker, ls in (("linear", "o", "-"), ("stvk", "x", ":")):
+        for diagonal, color in (("alternate", "C0"), ("right", "C1")):
+            sel = [r for r in rows if r["model"] == model and r["diagonal"] == diagonal]
+            if not sel:
+                continue
+            ny = np.array([r["ny"] for r in sel])
+            d = np.array([r["deflection"] / th["delta_t"] for r in sel])
+            f = np.array([r["frequency"] / th["f_t"] for r in sel])
+            label = f"{model}, {diagonal}"
+            a1.plot(ny, d, marker=marker, color=color, ls=ls, label=label)
+            a2.plot(ny, f, marker=marker, color=color, ls=ls, label=label)
+            if model == "linear":
+                a3.loglog(ny, 100 * np.abs(d - 1), marker="o", color=color,
+                          label=f"deflection, {diagonal}")
+                a3.loglog(ny, 100 * np.abs(f - 1), marker="s", color=color, ls="--",
+                          label=f"frequency, {diagonal}")
+    ny = np.array([4, 20])
+    a3.loglog(ny, 12.6 * (ny / 4.0) ** -2, "k:", lw=0.8, label="slope −2")
+    a3.axhline(1.0, color="0.5", lw=0.8)
+    refs = ({"δ_A (T&G, axis fixed at the wall)": th["delta_eb"] / th["delta_t"],
+             "δ_B (T&G, section fixed at the wall)": th["delta_b"] / th["delta_t"]},
+            {"Euler–Bernoulli f_EB": th["f_eb"] / th["f_t"]})
+    for ax, ref, key, name in ((a1, refs[0], 0, "tip deflection / δ_T"),
+                               (a2, refs[1], 1, "first frequency / f_T")):
+        ax.axhspan(0.99, 1.01, color="0.9", label="±1 %")
+        ax.axhline(1.0, color="k", lw=0.8)
+        for (label, value), ls in zip(ref.items(), ("--", "-.")):
+            ax.axhline(value, color="0.4", ls=ls, lw=0.8, label=label)
+        if "linear" in limits:
+            ax.axhline(limits["linear"][key], color="C2", ls=":", lw=1.2,
+                       label="mesh limit (Richardson, linear)")
+        ax.set_ylabel(name)
+        ax.legend(fontsize=7)
+    a1.set_title("static tip deflection (dynamic relaxation)")
+    a2.set_title("first natural frequency (undamped, fitted)")
+    a3.set_title("|error| against δ_T and f_T [%] (linear)")
+    a3.legend(fontsize=7)
+    a3.set_xticks([4, 8, 12, 16, 20], ["4", "8", "12", "16", "20"])
+    a3.minorticks_off()
+    for ax in (a1, a2, a3):
+        ax.set_xlabel("cells through the height n_y (n_x = 20 n_y)")
+        ax.grid(alpha=0.3, which="both")
+    fig.suptitle(f"Cantilever L/h = {LENGTH / HEIGHT:.0f}, plane strain, end traction "
+                 f"{abs(TRACTION):g} Pa, float64")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--quick", action="store_true", help="coarse meshes only (about a minute)")
+    p.add_argument("--out", default="docs", help="folder for beam.csv and beam.png")
+    args = p.parse_args(argv)
+    from warp_fvm.cli import quiet_warp
+
+    quiet_warp()
+    th = theory()
+    f_fe = timoshenko_fe_frequency()
+    print(f"theory: δ_EB = δ_A = {th['delta_eb']:.6g} m, δ_T = {th['delta_t']:.6g} m, "
+          f"δ_B = {th['delta_b']:.6g} m; f_EB = {th['f_eb']:.6g} Hz, f_T = {th['f_t']:.6g} Hz "
+          f"(1D Timoshenko FE: {f_fe:.6g} Hz, {100 * (f_fe / th['f_t'] - 1):+.4f} %)")
+    rows = []
+    header = (f"{'model':7} {'diagonal':9} {'cells':>7} {'tri':>6} {'dt [s]':>9} {'steps':>7} "
+              f"{'u_y [m]':>10} {'δ/δ_T-1':>8} {'f1 [Hz]':>9} {'f/f_T-1':>8} {'wall':>6}")
+    print(header)
+    for model in MODELS:
+        for diagonal, nx, ny in (QUICK if args.quick else MESHES):
+            start = time.perf_counter()
+            uy, steps = static_deflection((nx, ny), diagonal, model)
+            f, mean, _ = natural_frequency((nx, ny), diagonal, model)
+            row = {"model": model, "diagonal": diagonal, "nx": nx, "ny": ny,
+                   "triangles": 2 * nx * ny, "dt": stable_dt((nx, ny), diagonal, model),
+                   "static_steps": steps, "deflection": -uy, "frequency": f,
+                   "mean_of_vibration": -mean, "wall_s": time.perf_counter() - start}
+            row["deflection_error"] = row["deflection"] / th["delta_t"] - 1
+            row["frequency_error"] = f / th["f_t"] - 1
+            rows.append(row)
+            print(f"{model:7} {diagonal:9} {nx:>3}x{ny:<3} {row['triangles']:>6} {row['dt']:9.3g} "
+                  f"{steps:>7} {uy:10.6f} {100 * row['deflection_error']:+7.2f}% {f:9.6f} "
+                  f"{100 * row['frequency_error']:+7.2f}% {row['wall_s']:5.0f}s", flush=True)
+    limits = {}
+    for model in MODELS:
+        sel = [r for r in rows if r["model"] == model and r["diagonal"] == "alternate"][-3:]
+        if len(sel) == 3:
+            ny = [r["ny"] for r in sel]
+            d = richardson(ny, [r["deflection"] for r in sel])
+            f = richardson(ny, [r["frequency"] for r in sel])
+            limits[model] = (d / th["delta_t"], f / th["f_t"])
+            print(f"{model}: mesh limit (Richardson in 1/n_y², alternate n_y = {ny}): "
+                  f"δ∞/δ_T − 1 = {100 * (d / th['delta_t'] - 1):+.2f} %, "
+                  f"f∞/f_T − 1 = {100 * (f / th['f_t'] - 1):+.2f} %")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "beam.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    plot(rows, th, limits, out / "beam.png")
+    print(f"wrote {out / 'beam.csv'}, {out / 'beam.png'}")
+    return rows
+
+
+if __name__ == "__main__":
+    main()
