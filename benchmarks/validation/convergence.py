@@ -1,0 +1,218 @@
+"""Observed orders of convergence: in space (probe displacement of static problems) and in time
+(symplectic Euler on a fixed mesh).
+
+    python benchmarks/validation/convergence.py [--quick] [--out docs]
+
+Space. Static answers by dynamic relaxation (mass damping c ≈ 2ω₁, dt = 0.8 × the critical step,
+stopped by the ``time.until_static`` criterion ``Simulation.at_rest`` at 1e-7: far below the
+differences between meshes, and above the float64 round-off floor of the relative residual, about
+1e-9 on the finest meshes), linear material, float64, on meshes refined by halving h. With u_h
+the probe displacement, the observed order from three consecutive meshes is
+
+    p = log₂ |u_4h − u_2h| / |u_2h − u_h|,
+
+and the error is measured against the Richardson limit of the three finest meshes,
+u∞ = u_h + (u_h − u_2h)/(2^p − 1). Two problems:
+
+* ``plate``: a unit square clamped on its whole boundary, sagging under gravity; probe at the
+  centre. The solution is smooth (a clamped–clamped right-angle corner has no stress singularity),
+  so P1 nodal displacements converge at order 2 ("right" diagonals; on the symmetric "alternate"
+  mesh the centre value is superconvergent).
+* ``cantilever``: the seed's 3 m × 1.5 m beam, left end clamped, end traction −100 Pa; probe at the
+  middle of the free end. Bending locking of linear triangles (error ∝ (h/thickness)², large
+  constant) and the stress singularity at the clamped corners make the approach to order 2 slow.
+
+Time. The seed's base case (``cantilever_traction``: StVK, 14 × 4 cells, traction −1000 Pa from
+t = 0), probe u_y at T = 0.25 s, for dt = 1 ms halved five times, against the Richardson value
+2u(Δt_r) − u(2Δt_r) with Δt_r = 1 ms/512 (error O(Δt_r²)). Order 1 is expected for symplectic
+Euler: its positions obey x_{n+1} − 2x_n + x_{n−1} = Δt² a(x_n), the second-order Störmer–Verlet
+recurrence, but the first step x₁ = x₀ + Δt v₀ + Δt² a₀ is that of Verlet started with the
+velocity v₀ + ½ Δt a₀: the O(Δt) kick propagates, e(T) = O(Δt) whenever a₀ ≠ 0 (here the
+traction starts at t = 0).
+
+Writes ``convergence.csv`` and ``convergence.png`` into --out and prints the tables.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from warp_fvm import Model, Simulation, load_scene, parse_scene
+
+YOUNG, POISSON, DENSITY = 1.0e5, 0.3, 100.0
+PROBLEMS = {
+    # name: (length, height, base cells, fixed side, load, probe, damping c [1/s], diagonal)
+    "plate": (1.0, 1.0, (1, 1), "boundary", {"gravity": {"acceleration": [0.0, -9.81]}},
+              (0.5, 0.0), 250.0, "right"),
+    "cantilever": (3.0, 1.5, (2, 1), "left",
+                   {"traction": [{"side": "right", "value": [0.0, -100.0]}]},
+                   (3.0, 0.0), 10.0, "alternate"),
+}
+SPACE_LEVELS = {"plate": (8, 16, 32, 64, 128, 256), "cantilever": (4, 8, 16, 32, 64, 128)}
+QUICK_LEVELS = {"plate": (8, 16, 32, 64), "cantilever": (4, 8, 16, 32)}
+TIME_STEPS = tuple(1e-3 / 2**k for k in range(6))
+T_END, DT_REF = 0.25, 1e-3 / 512
+
+
+def static_scene(problem: str, n: int, dt: float = 1e-3, tolerance: float = 1e-7) -> dict:
+    length, height, base, fixed, load, probe, c, diagonal = PROBLEMS[problem]
+    return {"name": problem, "precision": "float64",
+            "mesh": {"shape": "rectangle", "length": length, "height": height,
+                     "origin": [0.0, -height / 2], "cells": [base[0] * n, base[1] * n],
+                     "diagonal": diagonal},
+            "material": {"model": "linear", "young": YOUNG, "poisson": POISSON,
+                         "density": DENSITY},
+            "time": {"dt": dt, "duration": 1e4 * dt, "until_static": True,
+                     "static_tolerance": tolerance},
+            "damping": {"mass": c}, "fixed": [{"side": fixed}], "probe": {"point": list(probe)},
+            **load}
+
+
+def static_probe(problem: str, n: int, dt_coarse: tuple[int, float] | None = None,
+                 tolerance: float = 1e-7, check_every: int = 200) -> tuple[float, int]:
+    """Probe u_y [m] at rest and the steps taken. The step is 0.8 × the critical step, which
+    scales exactly as 1/n on these self-similar meshes: computed once on a coarse mesh
+    ``dt_coarse = (n0, dt_crit(n0))`` (power iteration is slow on the finest meshes)."""
+    n0, crit0 = dt_coarse or (n, Model(parse_scene(static_scene(problem, n)), "cpu").critical_dt())
+    dt = 0.8 * crit0 * n0 / n
+    sim = Simulation(parse_scene(static_scene(problem, n, dt, tolerance)), "cpu")
+    best, stalled = np.inf, 0
+    while True:
+        sim.step(check_every)
+        frame = sim.diagnostics()
+        if sim.at_rest(frame, tolerance):
+            return frame.probe_uy, sim.step_count
+        r = sim.residual()
+        best, stalled = (r, 0) if r < 0.5 * best else (best, stalled + 1)
+        if stalled > 50:  # the float64 round-off floor of the residual is above the tolerance
+            raise RuntimeError(f"{problem} n = {n}: residual stalls at {r:.2g} > {tolerance:g}")
+
+
+def orders(values) -> np.ndarray:
+    """Observed orders log₂|v_{i} − v_{i+1}| / |v_{i+1} − v_{i+2}| of a sequence refined by 2."""
+    d = np.abs(np.diff(np.asarray(values, dtype=float)))
+    return np.log2(d[:-1] / d[1:])
+
+
+def richardson(values) -> float:
+    """Limit from the three last values of a sequence refined by 2, with their observed order."""
+    p = orders(values[-3:])[0]
+    return values[-1] + (values[-1] - values[-2]) / (2**p - 1)
+
+
+def space_study(problem: str, levels) -> list[dict]:
+    crit = (levels[0], Model(parse_scene(static_scene(problem, levels[0])), "cpu").critical_dt())
+    values, rows = [], []
+    for n in levels:
+        uy, steps = static_probe(problem, n, crit)
+        values.append(uy)
+        rows.append({"study": f"space:{problem}", "n": n, "h": PROBLEMS[problem][1] / (
+            PROBLEMS[problem][2][1] * n), "steps": steps, "probe_uy": uy})
+    limit = richardson(values)
+    p = np.concatenate([[np.nan, np.nan], orders(values)])
+    for row, order in zip(rows, p):
+        row.update(reference=limit, error=abs(row["probe_uy"] - limit), order=order)
+    return rows
+
+
+def probe_at(scene_name: str, dt: float, t_end: float = T_END) -> float:
+    """Probe u_y [m] at t_end of a built-in scene run in float64 with step dt."""
+    scene = load_scene(scene_name, ['precision="float64"', f"time.dt={dt!r}"])
+    sim = Simulation(scene, "cpu")
+    steps = int(round(t_end / dt))
+    chunk = max(1, steps // 10)
+    while sim.step_count < steps:
+        sim.step(min(chunk, steps - sim.step_count))
+    return sim.diagnostics().probe_uy
+
+
+def time_study(steps=TIME_STEPS, dt_ref=DT_REF, t_end=T_END, scene="cantilever_traction"):
+    """Probe u_y at t_end for each dt, its error against the Richardson reference, the orders."""
+    ref = 2 * probe_at(scene, dt_ref, t_end) - probe_at(scene, 2 * dt_ref, t_end)
+    rows = [{"study": f"time:{scene}", "dt": dt, "probe_uy": probe_at(scene, dt, t_end),
+             "reference": ref} for dt in steps]
+    errors = [abs(r["probe_uy"] - ref) for r in rows]
+    for i, row in enumerate(rows):
+        row["error"] = errors[i]
+        row["order"] = np.nan if i == 0 else np.log2(errors[i - 1] / errors[i])
+    return rows
+
+
+def fitted_slope(x, y) -> float:
+    return float(np.polyfit(np.log(x), np.log(y), 1)[0])
+
+
+def plot(space: dict, times: list[dict], path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    for (name, rows), marker in zip(space.items(), "os"):
+        h = np.array([r["h"] for r in rows[:-1]])
+        e = np.array([r["error"] for r in rows[:-1]])
+        a1.loglog(h, e, marker=marker, label=f"{name} (slope {fitted_slope(h[-3:], e[-3:]):.2f})")
+        a1.loglog(h, e[-1] * (h / h[-1]) ** 2, "k:", lw=0.8)
+    a1.set_xlabel("cell size h [m]")
+    a1.set_ylabel("|u_h − u∞| at the probe [m]")
+    a1.set_title("space: static probe displacement (dotted: slope 2)")
+    dt = np.array([r["dt"] for r in times])
+    e = np.array([r["error"] for r in times])
+    a2.loglog(dt, e, "o-", label=f"cantilever_traction (slope {fitted_slope(dt, e):.2f})")
+    a2.loglog(dt, e[-1] * dt / dt[-1], "k:", lw=0.8, label="slope 1")
+    a2.set_xlabel("time step Δt [s]")
+    a2.set_ylabel(f"|u(T) − u_ref(T)|, T = {T_END} s [m]")
+    a2.set_title("time: symplectic Euler, fixed mesh")
+    for ax in (a1, a2):
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--quick", action="store_true", help="fewer refinements (seconds)")
+    p.add_argument("--out", default="docs", help="folder for convergence.csv and .png")
+    args = p.parse_args(argv)
+    from warp_fvm.cli import quiet_warp
+
+    quiet_warp()
+    levels = QUICK_LEVELS if args.quick else SPACE_LEVELS
+    space = {}
+    for problem in PROBLEMS:
+        space[problem] = rows = space_study(problem, levels[problem])
+        print(f"space, {problem} (u∞ = {rows[0]['reference']:.9g} m, Richardson)")
+        print(f"{'n':>5} {'h [m]':>9} {'steps':>7} {'u_y [m]':>14} {'|u - u∞|':>10} {'order':>6}")
+        for r in rows:
+            print(f"{r['n']:5d} {r['h']:9.5f} {r['steps']:7d} {r['probe_uy']:14.9g} "
+                  f"{r['error']:10.3e} {r['order']:6.2f}")
+    times = time_study()
+    print(f"time, cantilever_traction, T = {T_END} s (reference: Richardson from dt = "
+          f"{DT_REF:.3g} s and {2 * DT_REF:.3g} s, u_y = {times[0]['reference']:.9g} m)")
+    print(f"{'dt [s]':>10} {'u_y [m]':>14} {'error':>10} {'order':>6}")
+    for r in times:
+        print(f"{r['dt']:10.3e} {r['probe_uy']:14.9g} {r['error']:10.3e} {r['order']:6.2f}")
+    dt = [r["dt"] for r in times]
+    print(f"fitted slope in time: {fitted_slope(dt, [r['error'] for r in times]):.3f}")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = [r for rs in space.values() for r in rs] + times
+    fields = ["study", "n", "h", "dt", "steps", "probe_uy", "reference", "error", "order"]
+    with open(out / "convergence.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(rows)
+    plot(space, times, out / "convergence.png")
+    print(f"wrote {out / 'convergence.csv'}, {out / 'convergence.png'}")
+    return space, times
+
+
+if __name__ == "__main__":
+    main()
