@@ -1,0 +1,211 @@
+"""The seed's energy study (§5.1): energy plots of ``free_compressed`` and ``traction_release``, and
+how the total-energy fluctuation shrinks with the time step and the mesh.
+
+    python benchmarks/validation/energy.py [--quick] [--out docs]
+
+Energies as in ``series.csv``: kinetic K = ½ Σ M_i |v_i|², elastic U = Σ_e A_e Ψ(F_e), gravity
+G = −Σ M_i g·(x_i − x_i(0)), work of the tractions W = Σ_n Δt f_ext·v_{n+1}; the exact dynamics
+conserves total = K + U + G − W. Symplectic Euler conserves instead a modified energy H̃ with
+H = H̃ − ½ Δt Σ_i v_i·f_i + O(Δt²) (f: all forces), so the computed total oscillates in a band of
+width O(Δt) about a constant, without drift.
+
+Fluctuation = max − min of the total over the run (t ≥ 0.25 s for ``traction_release``, after the
+release at 0.2 s), sampled every 1 ms of simulated time whatever Δt, relative to the initial
+elastic energy (``free_compressed``) or to the largest elastic energy (``traction_release``).
+Three refinements, each fitted with a slope on log-log axes: Δt halved on the scene's 14 × 4
+mesh; h halved at a fixed Δt = 0.25 ms (stable on the finest mesh); and both together at a fixed
+Courant number (the seed's Fig. 18: "a more refined mesh and smaller time step"). Float64, 2 s.
+Every run records min det F: StVK loses stiffness under strong compression, and the refined
+``traction_release`` meshes invert triangles at the clamped bottom corner (which the 14 × 4 mesh
+just escapes), so its mesh series are also run with ``neo_hookean``.
+
+Writes ``energy_free_compressed.png``, ``energy_traction_release.png``, ``energy_fluctuation.png``
+and ``energy.csv`` into --out and prints the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from warp_fvm import Simulation, load_scene
+
+SCENES = {"free_compressed": 0.0, "traction_release": 0.25}  # scene: start of the window [s]
+RELEASE = 0.2  # traction_release: the traction stops here [s]
+DURATION, SAMPLE = 2.0, 1e-3  # [s]
+DTS = (1e-3, 5e-4, 2.5e-4, 1.25e-4, 6.25e-5)
+REFINE = (1, 2, 4, 8)  # cells = 14k × 4k
+DT_FIXED = 2.5e-4
+
+
+def history(scene_name: str, dt: float, refine: int = 1, model: str = "stvk",
+            duration: float = DURATION):
+    """Frames of a built-in scene in float64, sampled every SAMPLE seconds: an array with columns
+    time, kinetic, elastic, gravity, external_work, total, min_det_f."""
+    scene = load_scene(scene_name, ['precision="float64"', f"time.dt={dt!r}",
+                                    f"mesh.cells=[{14 * refine},{4 * refine}]",
+                                    f'material.model="{model}"'])
+    sim = Simulation(scene, "cpu")
+    every = max(1, int(round(SAMPLE / dt)))
+    steps = int(round(duration / dt))
+    rows = []
+    while True:
+        f = sim.diagnostics()
+        rows.append((f.time, f.kinetic, f.elastic, f.gravity, f.external_work, f.total,
+                     f.min_det_f))
+        if sim.step_count >= steps:
+            return np.array(rows)
+        sim.step(min(every, steps - sim.step_count))
+
+
+def fluctuation(scene_name: str, h: np.ndarray) -> float:
+    """max − min of the total in the scene's window, relative to its energy scale."""
+    t, elastic, total = h[:, 0], h[:, 2], h[:, 5]
+    window = t >= SCENES[scene_name] - 1e-12
+    scale = elastic[0] if scene_name == "free_compressed" else elastic.max()
+    return float(np.ptp(total[window]) / scale)
+
+
+def slope(x, y) -> float:
+    return float(np.polyfit(np.log(x), np.log(y), 1)[0])
+
+
+def series_runs(series: str, quick: bool):
+    """(refine, dt) of the runs of one series."""
+    dts, refine = (DTS[:3], REFINE[:3]) if quick else (DTS, REFINE)
+    if series == "dt":
+        return [(1, dt) for dt in dts]
+    return [(k, DT_FIXED if series == "h" else 1e-3 / k) for k in refine]
+
+
+def study(quick: bool = False):
+    """Rows (dicts) of every run and the fitted slope of each (scene, model, series); a slope is
+    nan where a run inverted a triangle (min det F ≤ 0: the answer is meaningless)."""
+    plan = [(name, "stvk", series) for name in SCENES for series in ("dt", "h", "both")]
+    plan += [("traction_release", "neo_hookean", series) for series in ("h", "both")]
+    rows, slopes = [], {}
+    for name, model, series in plan:
+        sel = []
+        for k, dt in series_runs(series, quick):
+            h = history(name, dt, k, model)
+            sel.append({"scene": name, "model": model, "series": series, "nx": 14 * k,
+                        "ny": 4 * k, "dt": dt, "fluctuation": fluctuation(name, h),
+                        "min_det_f": float(h[:, 6].min())})
+        x = [r["dt"] if series == "dt" else 1.0 / r["nx"] for r in sel]
+        ok = all(r["min_det_f"] > 0 for r in sel)
+        slopes[name, model, series] = slope(x, [r["fluctuation"] for r in sel]) if ok else np.nan
+        rows += sel
+    return rows, slopes
+
+
+def plot_energies(scene_name: str, path: Path, fine: np.ndarray | None = None):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    h = history(scene_name, 1e-3)
+    t = h[:, 0]
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2), gridspec_kw={"width_ratios": [3, 2]})
+    ax = axes[0]
+    for col, label, color in ((1, "kinetic", "C0"), (2, "elastic", "C1"), (3, "gravity", "C2"),
+                              (4, "external work", "C4"), (5, "total = K + U + G − W", "k")):
+        if col != 4 or np.ptp(h[:, col]) > 0:  # gravity is shown even where it is 0
+            ax.plot(t, h[:, col], color=color, lw=1.0, label=label)
+    running = np.cumsum(h[:, 5]) / np.arange(1, len(t) + 1)
+    ax.plot(t, running, color="orange", lw=1.5, label="running mean of total")
+    if scene_name == "traction_release":
+        ax.axvline(RELEASE, color="r", ls="--", lw=1, label=f"release, t = {RELEASE} s")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("energy [J]")
+    ax.set_title(f"{scene_name} (14 × 4 cells, Δt = 1 ms, float64)")
+    ax.legend(fontsize=8, loc="best")
+    ax.grid(alpha=0.3)
+    ax = axes[1]  # the seed's Fig. 18: the band shrinks with a finer mesh and a smaller step
+    for k, color in ((1, "k"), (2, "C3"), (4, "C0")):
+        hk = h if k == 1 else history(scene_name, 1e-3 / k, k)
+        ax.plot(hk[:, 0], hk[:, 5] - hk[0, 5], color=color, lw=0.9,
+                label=f"{14 * k} × {4 * k} cells, Δt = {1 / k:g} ms, min det F "
+                      f"{hk[:, 6].min():.2f}")
+    if scene_name == "traction_release":
+        ax.axvline(RELEASE, color="r", ls="--", lw=1)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("total − total(0) [J]")
+    ax.set_title("total energy: mesh and step refined together")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_fluctuation(rows, slopes, path: Path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(14, 4.6), gridspec_kw={"width_ratios": [2, 3]})
+    styles = {"h": "--", "both": "-"}
+    for (name, model, series), s in slopes.items():
+        sel = [r for r in rows if (r["scene"], r["model"], r["series"]) == (name, model, series)]
+        marker = "o" if name == "free_compressed" else ("s" if model == "stvk" else "^")
+        fit = f"slope {s:.2f}" if np.isfinite(s) else "triangles invert"
+        if series == "dt":
+            a1.loglog([r["dt"] for r in sel], [r["fluctuation"] for r in sel], marker=marker,
+                      label=f"{name} ({fit})")
+        else:
+            what = "h, Δt = 0.25 ms" if series == "h" else "h and Δt ∝ h"
+            a2.loglog([3.0 / r["nx"] for r in sel], [r["fluctuation"] for r in sel],
+                      marker=marker, ls=styles[series],
+                      label=f"{name}, {model}: {what} ({fit})")
+    a1.set_xlabel("time step Δt [s] (14 × 4 cells, StVK)")
+    a2.set_xlabel("cell length h = 3 m / n_x")
+    for ax in (a1, a2):
+        ax.set_ylabel("total-energy fluctuation (max − min) / energy scale")
+        ax.grid(alpha=0.3, which="both")
+    a1.legend(fontsize=7)
+    a2.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
+    a1.set_title("vs time step")
+    a2.set_title("vs mesh")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--quick", action="store_true", help="fewer refinements")
+    p.add_argument("--out", default="docs", help="folder for the PNGs and energy.csv")
+    args = p.parse_args(argv)
+    from warp_fvm.cli import quiet_warp
+
+    quiet_warp()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows, slopes = study(args.quick)
+    print(f"{'scene':17} {'model':11} {'series':6} {'cells':>7} {'dt [s]':>9} "
+          f"{'fluctuation':>11} {'min det F':>9}")
+    for r in rows:
+        print(f"{r['scene']:17} {r['model']:11} {r['series']:6} {r['nx']:>3}x{r['ny']:<3} "
+              f"{r['dt']:9.3g} {r['fluctuation']:11.3e} {r['min_det_f']:9.3f}")
+    what = {"dt": "vs Δt (14 × 4)", "h": "vs h (Δt = 0.25 ms)", "both": "vs h with Δt ∝ h"}
+    for (name, model, series), s in slopes.items():
+        text = f"{s:.2f}" if np.isfinite(s) else "none: triangles invert (min det F <= 0)"
+        print(f"fitted slope, {name}, {model}, {what[series]}: {text}")
+    with open(out / "energy.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    for name in SCENES:
+        plot_energies(name, out / f"energy_{name}.png")
+    plot_fluctuation(rows, slopes, out / "energy_fluctuation.png")
+    print(f"wrote {out}/energy.csv, energy_*.png")
+    return rows, slopes
+
+
+if __name__ == "__main__":
+    main()
