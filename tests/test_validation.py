@@ -45,7 +45,8 @@ def p1_fem_forces(X, T, x, model, lam, mu):
     written out: (y_b − y_c, x_c − x_b) / (2A); F_e = Σ_a x_a ⊗ ∇N_a.
     """
     Xa, Xb, Xc = X[T[:, 0]], X[T[:, 1]], X[T[:, 2]]
-    two_a = (Xb[:, 0] - Xa[:, 0]) * (Xc[:, 1] - Xa[:, 1]) - (Xb[:, 1] - Xa[:, 1]) * (Xc[:, 0] - Xa[:, 0])
+    ab, ac = Xb - Xa, Xc - Xa
+    two_a = ab[:, 0] * ac[:, 1] - ab[:, 1] * ac[:, 0]
     grads = []
     for p, q in ((Xb, Xc), (Xc, Xa), (Xa, Xb)):  # the edge opposite each corner
         grads.append(np.column_stack([p[:, 1] - q[:, 1], q[:, 0] - p[:, 0]]) / two_a[:, None])
@@ -130,7 +131,8 @@ def test_p1_fem_forces_are_the_energy_gradient():
         up, dn = x.copy(), x.copy()
         up[i, c] += h
         dn[i, c] -= h
-        grad = (p1_energy(X, T, up, "stvk", lam, mu) - p1_energy(X, T, dn, "stvk", lam, mu)) / (2 * h)
+        grad = (p1_energy(X, T, up, "stvk", lam, mu)
+                - p1_energy(X, T, dn, "stvk", lam, mu)) / (2 * h)
         assert -grad == pytest.approx(f[i, c], rel=1e-6, abs=1e-6 * np.abs(f).max())
 
 
@@ -167,3 +169,70 @@ def test_patch_test_affine_deformation(cpu, model):
     np.testing.assert_allclose(f[boundary], expected[boundary], rtol=0, atol=1e-12 * scale)
     assert frame.elastic == pytest.approx(psi[0] * sim.model.geometry.triangle_area.sum(),
                                           rel=1e-12)
+
+
+# -- beam theory (benchmarks/validation/beam.py) ------------------------------------------------
+def test_slender_cantilever_static_deflection_within_2_percent(cpu):
+    """L/h = 20, plane strain, 240 × 12 cells (alternate), linear: the tip deflection at rest
+    (dynamic relaxation) is within 2 % of Timoshenko's δ_T (it is 1.8 % low: linear triangles
+    lock in bending; the full study reaches 0.75 % on 400 × 20)."""
+    import beam
+
+    uy, _ = beam.static_deflection((240, 12), "alternate", "linear", tolerance=1e-4)
+    ratio = -uy / beam.theory()["delta_t"]
+    assert 0.98 <= ratio < 1.0
+
+
+def test_slender_cantilever_first_frequency_within_2_percent(cpu):
+    """The same beam on 200 × 10 cells, undamped under a suddenly applied load: the fitted first
+    frequency is within 2 % of the Timoshenko-corrected Euler–Bernoulli f_T (1.3 % high)."""
+    import beam
+
+    f, mean, _ = beam.natural_frequency((200, 10), "alternate", "linear", periods=1.5)
+    th = beam.theory()
+    assert 1.0 < f / th["f_t"] <= 1.02
+    # It oscillates about the static deflection (97.6 % of δ_T on this mesh).
+    assert 0.96 < -mean / th["delta_t"] < 0.99
+
+
+def test_beam_theory_formulas():
+    """δ_A < δ_T < δ_B (0.27 % apart at L/h = 20), and the first-order Timoshenko frequency
+    correction agrees with a fine 1D Timoshenko FE model to 1e-4."""
+    import beam
+
+    th = beam.theory()
+    assert th["delta_eb"] < th["delta_t"] < th["delta_b"] < 1.003 * th["delta_eb"]
+    assert beam.mode_ratio() == pytest.approx(4.6478, abs=1e-4)
+    assert beam.timoshenko_fe_frequency(100) == pytest.approx(th["f_t"], rel=1e-4)
+    assert th["f_t"] == pytest.approx(0.99786 * th["f_eb"], rel=1e-5)
+
+
+# -- convergence (benchmarks/validation/convergence.py) ----------------------------------------
+def test_observed_spatial_order_is_two(cpu):
+    """Clamped plate under gravity, h halved twice (16, 32, 64 cells a side): order ≈ 2 ± 0.3."""
+    import convergence
+
+    rows = convergence.space_study("plate", (16, 32, 64))
+    assert rows[-1]["order"] == pytest.approx(2.0, abs=0.3)
+
+
+def test_observed_temporal_order_is_one(cpu):
+    """Symplectic Euler on the seed's base case: dt halved 4 times, each order 1 ± 0.3."""
+    import convergence
+
+    rows = convergence.time_study((1e-3, 5e-4, 2.5e-4, 1.25e-4, 6.25e-5), 1e-3 / 256, 0.1)
+    orders = [r["order"] for r in rows[1:]]
+    assert len(orders) == 4
+    for p in orders:
+        assert p == pytest.approx(1.0, abs=0.3)
+
+
+# -- the seed's energy claim (benchmarks/validation/energy.py) ---------------------------------
+@pytest.mark.parametrize("name", ["free_compressed", "traction_release"])
+def test_energy_fluctuation_falls_when_dt_is_halved(cpu, name):
+    """The band of the total energy roughly halves with dt (symplectic Euler: O(dt))."""
+    import energy
+
+    wide, narrow = (energy.fluctuation(name, energy.history(name, dt, duration=0.6))
+                    for dt in (1e-3, 5e-4))
+    assert 0 < narrow < 0.6 * wide
