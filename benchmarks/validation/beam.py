@@ -56,8 +56,9 @@ from warp_fvm import Model, Simulation, parse_scene, run_scene
 
 LENGTH, HEIGHT, YOUNG, POISSON, DENSITY, TRACTION = 10.0, 0.5, 1.0e5, 0.3, 100.0, -1.0
 KAPPA, BETA1 = 5.0 / 6.0, 1.875104068711961
-MESHES = [("alternate", 80, 4), ("alternate", 160, 8), ("alternate", 240, 12),
-          ("alternate", 320, 16), ("alternate", 400, 20), ("right", 160, 8), ("right", 240, 12)]
+MESHES = [("alternate", 80, 4), ("alternate", 160, 8), ("alternate", 200, 10),
+          ("alternate", 240, 12), ("alternate", 320, 16), ("alternate", 400, 20),
+          ("right", 160, 8), ("right", 240, 12)]
 QUICK = [("alternate", 80, 4), ("alternate", 160, 8), ("right", 160, 8)]
 MODELS = ("linear", "stvk")
 

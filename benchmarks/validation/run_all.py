@@ -3,7 +3,7 @@
     python benchmarks/validation/run_all.py [--quick] [--out docs]
 
 Runs beam.py, convergence.py and energy.py in turn (CPU, float64) and prints their tables; about
-12 minutes on the 2-core development machine (--quick: about a minute, coarse meshes only).
+7.5 minutes on the 2-core development machine (--quick: about a minute, coarse meshes only).
 """
 
 import sys
