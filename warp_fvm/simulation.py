@@ -167,16 +167,32 @@ class Simulation:
     def residual(self) -> float:
         """Out-of-balance force over the free vertices, ‖f_elastic + f_applied‖ / ‖f_applied‖
         (relative to the elastic force when nothing is applied)."""
+        out_of_balance, scale = self._residual_norms()
+        return out_of_balance / scale
+
+    def _residual_norms(self) -> tuple[float, float]:
         free = ~self.model.fixed_mask
         elastic = self.elastic_forces()[free]
         load = self.model.external_load(self.time)[free]
         scale = np.linalg.norm(load) or np.linalg.norm(elastic) or 1.0
-        return float(np.linalg.norm(elastic + load) / scale)
+        return float(np.linalg.norm(elastic + load)), float(scale)
+
+    def residual_floor(self) -> float:
+        """Round-off level of ‖f_elastic‖ [N]: positions are stored absolutely, so each force
+        carries an error of about ε (λ + 2μ) |x|; summed over the free vertices."""
+        m = self.model
+        eps = float(np.finfo(m.np_scalar).eps)
+        extent = float(np.abs(self.positions()).max())
+        return 100.0 * eps * (m.lam + 2.0 * m.mu) * extent * np.sqrt(np.count_nonzero(
+            ~m.fixed_mask))
 
     def at_rest(self, frame: Frame, tolerance: float) -> bool:
-        """Static: relative residual and kinetic/elastic energy below ``tolerance``."""
-        return (frame.kinetic <= tolerance * max(frame.elastic, np.finfo(float).tiny)
-                and self.residual() <= tolerance)
+        """Static: kinetic/elastic energy below ``tolerance`` and the out-of-balance force below
+        ``tolerance`` × the applied load, or below the round-off floor (``residual_floor``)."""
+        if frame.kinetic > tolerance * max(frame.elastic, np.finfo(float).tiny):
+            return False
+        out_of_balance, scale = self._residual_norms()
+        return out_of_balance <= max(tolerance * scale, self.residual_floor())
 
     def check(self, frame: Frame) -> None:
         """Raise ``SimulationFailure`` for a non-finite state, an inverted triangle (det F ≤ 0,
