@@ -10,8 +10,12 @@ with M_i = ρ A_i. Fixed (Dirichlet) vertices have 1/M_i = 0 and no gravity, so 
 Traction loads (force per edge t·l, half to each end vertex, precomputed) act while
 start ≤ t < stop, with t = clock·Δt read on the device so that a captured graph replays correctly.
 
-``make_kernels(scalar, model, deterministic)`` builds the structs and kernels for one precision
-and material. On CUDA, atomic accumulation order varies from run to run, so float sums differ in
+``make_kernels(scalar, model, deterministic, batched)`` builds the structs and kernels for one
+precision and material. ``batched=True`` (``warp-fvm sweep``, ``batch.py``) compiles the variant
+for stacked meshes: λ, μ are read per triangle (``Elements.lam_e``, ``mu_e``) and the external
+work, the diagnostic sums and min det F accumulate per variant (``Elements.variant``,
+``Nodes.variant``: the variant of each triangle and vertex). Without it those arrays stay empty
+and the slot helpers below fold to the constants of the single-scene kernels. On CUDA, atomic accumulation order varies from run to run, so float sums differ in
 the last bits; ``deterministic=True`` compiles the kernels in Warp's RUN_TO_RUN deterministic mode
 (bit-exact repeats on the same GPU architecture). The CPU is deterministic either way.
 """
@@ -26,7 +30,8 @@ from .material import material_funcs
 
 
 @functools.cache
-def make_kernels(scalar, model: str = "stvk", deterministic: bool = False) -> SimpleNamespace:
+def make_kernels(scalar, model: str = "stvk", deterministic: bool = False,
+                 batched: bool = False) -> SimpleNamespace:
     options = {"deterministic": wp.DeterministicMode.RUN_TO_RUN} if deterministic else {}
     vec2 = wp.types.vector(2, scalar)
     mat22 = wp.types.matrix((2, 2), scalar)
@@ -42,6 +47,9 @@ def make_kernels(scalar, model: str = "stvk", deterministic: bool = False) -> Si
         area: wp.array(dtype=scalar)  # A_e [m²]
         lam: scalar  # Lamé λ [Pa]
         mu: scalar  # Lamé μ [Pa]
+        lam_e: wp.array(dtype=scalar)  # batched only: λ per triangle [Pa]
+        mu_e: wp.array(dtype=scalar)  # batched only: μ per triangle [Pa]
+        variant: wp.array(dtype=wp.int32)  # batched only: variant of each triangle
 
     @wp.struct
     class Nodes:
@@ -51,6 +59,7 @@ def make_kernels(scalar, model: str = "stvk", deterministic: bool = False) -> Si
         inv_mass: wp.array(dtype=scalar)  # 1/M_i [1/kg], 0 for fixed vertices
         gravity: vec2  # gravitational acceleration [m/s²] (zero when the scene has none)
         damping: scalar  # mass-proportional damping c [1/s]: force −c M v (0: none)
+        variant: wp.array(dtype=wp.int32)  # batched only: variant of each vertex
 
     @wp.struct
     class Loads:
@@ -62,9 +71,42 @@ def make_kernels(scalar, model: str = "stvk", deterministic: bool = False) -> Si
         window: wp.array(dtype=vec2)  # per group: [start, stop) [s]
         f_ext: wp.array(dtype=vec2)  # traction force this step [N], shape [vertex_count]
         f_ext_prev: wp.array(dtype=vec2)  # traction force of the previous step (verlet) [N]
-        work: wp.array(dtype=wp.float64)  # external work done so far [J], shape [1]
+        work: wp.array(dtype=wp.float64)  # external work done so far [J], shape [variants]
         clock: wp.array(dtype=wp.int32)  # steps taken, shape [1]
         active: wp.int32  # 1 if the scene has tractions
+
+    if batched:
+        @wp.func
+        def lame_lam(e: Elements, tid: int):
+            return e.lam_e[tid]
+
+        @wp.func
+        def lame_mu(e: Elements, tid: int):
+            return e.mu_e[tid]
+
+        @wp.func
+        def element_slot(e: Elements, tid: int):
+            return e.variant[tid]
+
+        @wp.func
+        def node_slot(nodes: Nodes, i: int):
+            return nodes.variant[i]
+    else:
+        @wp.func
+        def lame_lam(e: Elements, tid: int):
+            return e.lam
+
+        @wp.func
+        def lame_mu(e: Elements, tid: int):
+            return e.mu
+
+        @wp.func
+        def element_slot(e: Elements, tid: int):
+            return int(0)
+
+        @wp.func
+        def node_slot(nodes: Nodes, i: int):
+            return int(0)
 
     @wp.func
     def deformation_gradient(e: Elements, t: wp.vec3i, x: wp.array(dtype=vec2), tid: int):
@@ -78,7 +120,7 @@ def make_kernels(scalar, model: str = "stvk", deterministic: bool = False) -> Si
         """f_j += P g_j, f_k += P g_k, f_i += −(P g_j + P g_k), accumulated atomically."""
         tid = wp.tid()
         t = e.tri[tid]
-        P = law.pk1(deformation_gradient(e, t, x, tid), e.lam, e.mu)
+        P = law.pk1(deformation_gradient(e, t, x, tid), lame_lam(e, tid), lame_mu(e, tid))
         g = e.corner[tid]
         fj = P @ g[0]
         fk = P @ g[1]
@@ -111,7 +153,7 @@ def make_kernels(scalar, model: str = "stvk", deterministic: bool = False) -> Si
         v_new = (v + dt * (w * (force + fe) + gravity)) / (scalar(1.0) + dt * nodes.damping)
         if loads.active != 0:
             if fe[0] != scalar(0.0) or fe[1] != scalar(0.0):
-                wp.atomic_add(loads.work, 0, wp.float64(dt * wp.dot(fe, v_new)))
+                wp.atomic_add(loads.work, node_slot(nodes, i), wp.float64(dt * wp.dot(fe, v_new)))
         if i == 0:
             loads.clock[0] = loads.clock[0] + 1
         return v_new
@@ -137,31 +179,35 @@ def make_kernels(scalar, model: str = "stvk", deterministic: bool = False) -> Si
     def element_diagnostics(e: Elements, x: wp.array(dtype=vec2),
                             energy_density: wp.array(dtype=scalar), det: wp.array(dtype=scalar),
                             sums: wp.array(dtype=wp.float64), min_det: wp.array(dtype=scalar)):
-        """Ψ(F^e), det F^e per triangle; sums[1] += Ψ A_e; min_det = min det F."""
+        """Ψ(F^e), det F^e per triangle; sums[1] += Ψ A_e; min_det = min det F (batched: per
+        variant s, sums[3 s + 1] and min_det[s])."""
         tid = wp.tid()
         F = deformation_gradient(e, e.tri[tid], x, tid)
-        psi = law.energy(F, e.lam, e.mu)
+        psi = law.energy(F, lame_lam(e, tid), lame_mu(e, tid))
         J = wp.determinant(F)
         energy_density[tid] = psi
         det[tid] = J
-        wp.atomic_add(sums, 1, wp.float64(psi * e.area[tid]))
-        wp.atomic_min(min_det, 0, J)
+        slot = element_slot(e, tid)
+        wp.atomic_add(sums, 3 * slot + 1, wp.float64(psi * e.area[tid]))
+        wp.atomic_min(min_det, slot, J)
 
     @wp.kernel(module="unique", module_options=options)
     def node_diagnostics(nodes: Nodes, x: wp.array(dtype=vec2), v: wp.array(dtype=vec2),
                          x0: wp.array(dtype=vec2), sums: wp.array(dtype=wp.float64)):
-        """sums[0] += ½ M |v|² (kinetic), sums[2] += −M g · (x − x0) (gravity potential)."""
+        """sums[0] += ½ M |v|² (kinetic), sums[2] += −M g · (x − x0) (gravity potential);
+        batched: sums[3 s], sums[3 s + 2] of the vertex's variant s."""
         i = wp.tid()
         m = nodes.mass[i]
         vi = v[i]
-        wp.atomic_add(sums, 0, wp.float64(scalar(0.5) * m * wp.dot(vi, vi)))
+        base = 3 * node_slot(nodes, i)
+        wp.atomic_add(sums, base, wp.float64(scalar(0.5) * m * wp.dot(vi, vi)))
         if nodes.inv_mass[i] > scalar(0.0):
-            wp.atomic_add(sums, 2, wp.float64(-m * wp.dot(nodes.gravity, x[i] - x0[i])))
+            wp.atomic_add(sums, base + 2, wp.float64(-m * wp.dot(nodes.gravity, x[i] - x0[i])))
 
     return SimpleNamespace(
         scalar=scalar, vec2=vec2, mat22=mat22, Elements=Elements, Nodes=Nodes, Loads=Loads,
         elastic_forces=elastic_forces, apply_tractions=apply_tractions,
         symplectic_euler=symplectic_euler, element_diagnostics=element_diagnostics,
         euler_velocity=euler_velocity, deformation_gradient=deformation_gradient, law=law,
-        node_diagnostics=node_diagnostics,
+        node_diagnostics=node_diagnostics, batched=batched, lame_lam=lame_lam, lame_mu=lame_mu,
     )

@@ -50,15 +50,16 @@ class Simulation:
     """Run a scene on a device.
 
     deterministic: compile the kernels in Warp's run-to-run deterministic mode (for CUDA).
+    model: an already built model (``batch.StackedModel`` for sweeps); default: ``Model(scene)``.
     use_graph: capture the steps of one output frame in a graph and replay it (default: on).
         Warp captures graphs on CUDA and on the CPU; on the CPU replay removes the Python launch
         overhead (about 17x faster per step on the 14 x 4 seed mesh, benchmarks/step_rate.py).
     """
 
     def __init__(self, scene: Scene, device=None, use_graph: bool | None = None,
-                 deterministic: bool = False, assembly: str = "atomic"):
+                 deterministic: bool = False, assembly: str = "atomic", model: Model | None = None):
         self.scene = scene
-        self.model = Model(scene, device, deterministic)
+        self.model = Model(scene, device, deterministic) if model is None else model
         self.device = self.model.device
         self.assembly = assembly
         self.integrator = make_integrator(scene.integrator, assembly)
