@@ -48,6 +48,18 @@ Simulate a scene and print a summary. Writes into DIR (default out/<name>):
   vtk/, <name>.pvd  ParaView time series (with --vtk)"""
 
 
+SWEEP_DESCRIPTION = """\
+Run the variants of a scene together: the meshes of all variants are stacked
+and stepped by one set of kernel launches. A --set whose value is a list
+sweeps when the key's value is a scalar (material.young=[1e5,1.5e5]) or when
+the list holds lists (mesh.cells=[[14,4],[28,8]]); several give the cartesian
+product; other --set apply to every variant. time.*, precision, integrator.*,
+material.model, gravity and damping must be equal across variants. Writes:
+  DIR/<name>_<i>/   series.csv, <name>_<i>.usd (unless --no-usd), run.json
+  DIR/sweep.csv     per variant: overrides, steps and the final energies
+The first failing variant stops the batch (exit 3, naming the variant)."""
+
+
 def _parser() -> argparse.ArgumentParser:
     from .scene import DEFAULT_SCENE
 
@@ -91,6 +103,20 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--deterministic", action="store_true",
                      help="bit-exact repeats on CUDA (Warp's deterministic atomics; slower). "
                           "CPU runs are deterministic anyway")
+    sweep = sub.add_parser("sweep", help="run many variants of a scene batched on one device",
+                           description=SWEEP_DESCRIPTION,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+    sweep.add_argument("scene", metavar="SCENE", help="scene file or built-in scene name")
+    _add_device_flags(sweep)
+    sweep.add_argument("--set", dest="overrides", action="append", default=[],
+                       metavar="KEY=VALUE", help="override a scene key; a list value sweeps "
+                       "(e.g. --set material.young=[1e5,2e5] --set mesh.cells=[[14,4],[28,8]]); "
+                       "repeatable")
+    sweep.add_argument("--out", type=Path, default=None, metavar="DIR",
+                       help="output folder (default: out/<name>_sweep)")
+    sweep.add_argument("--no-usd", action="store_true", help="write no USD stages")
+    sweep.add_argument("--one-by-one", action="store_true",
+                       help="run the variants one after the other instead of batched")
     resume = sub.add_parser("resume", help="continue a run from its last checkpoint",
                             description="Continue the run in DIR (started with "
                                         "--checkpoint-every) from its last checkpoint, with the "
@@ -199,6 +225,30 @@ def cmd_run(args) -> int:
     return _report(result, scene.source, args.quiet)
 
 
+def cmd_sweep(args) -> int:
+    from .batch import expand_sweep, run_sweep
+
+    variants = expand_sweep(args.scene, args.overrides)
+    device = _device(args.device)
+    out = args.out if args.out is not None else Path("out") / f"{variants[0][0].name}_sweep"
+    with _StopFlag() as stop:
+        result = run_sweep(variants, device, out, usd=not args.no_usd,
+                           use_graph=False if args.no_graph else None,
+                           one_by_one=args.one_by_one, should_stop=stop)
+    if not args.quiet:
+        print(result.summary())
+    if result.failure is not None:
+        i, failure = result.failure
+        print(f"error: {variants[i][0].source}: variant {i} ({' '.join(variants[i][1])}): "
+              f"simulation failed at {failure}", file=sys.stderr)
+        return EXIT_FAILED
+    if result.interrupted:
+        print(f"interrupted at step {result.steps}; every completed frame is saved",
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return EXIT_OK
+
+
 def _progress(args):
     from .progress import Progress
 
@@ -240,7 +290,7 @@ def main(argv=None) -> int:
         logger.addHandler(_StderrHandler(logging.INFO))
         logger.propagate = False
     try:
-        return {"run": cmd_run, "resume": cmd_resume, "scenes": cmd_scenes,
+        return {"run": cmd_run, "resume": cmd_resume, "sweep": cmd_sweep, "scenes": cmd_scenes,
                 "render": render_cli.run}[args.command](args)
     except SceneError as err:
         print(f"error: {err}", file=sys.stderr)
