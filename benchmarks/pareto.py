@@ -151,16 +151,33 @@ def rms_error(times: np.ndarray, u: np.ndarray, ref_times: np.ndarray, ref_u: np
     return float(np.sqrt(np.mean(np.sum(d * d, axis=1))))
 
 
-def pareto_front(cost, error) -> np.ndarray:
-    """Mask of the points no other point dominates (≤ in both, < in one); NaNs never on it."""
+FRONT_RTOL = 0.01  # errors closer than 1% count as ties (below the reference's resolution)
+
+
+def pareto_front(cost, error, rtol: float = 0.0) -> np.ndarray:
+    """Mask of the points that no other point dominates; NaNs are never on the front.
+
+    j dominates i when cost_j ≤ cost_i and error_j ≤ (1 + rtol) error_i, and j is strictly
+    cheaper or strictly more accurate (rtol = 0: the usual Pareto dominance; rtol > 0 treats
+    errors within rtol as equal, so the cheaper of two such points wins)."""
     cost, error = np.asarray(cost, float), np.asarray(error, float)
     ok = np.isfinite(cost) & np.isfinite(error)
     front = ok.copy()
     for i in np.flatnonzero(ok):
-        better = ok & (cost <= cost[i]) & (error <= error[i]) & \
+        better = ok & (cost <= cost[i]) & (error <= (1.0 + rtol) * error[i]) & \
             ((cost < cost[i]) | (error < error[i]))
         front[i] = not better.any()
     return front
+
+
+def mark_front(rows: list[dict]) -> None:
+    """Set row["pareto"] per load case (tolerance FRONT_RTOL)."""
+    for load in LOADS:
+        sel = [r for r in rows if r["load"] == load]
+        mask = pareto_front([r["wall_per_simulated_s"] for r in sel],
+                            [r["rms_error_m"] for r in sel], FRONT_RTOL)
+        for r, m in zip(sel, mask):
+            r["pareto"] = bool(m)
 
 
 def candidates(quick: bool) -> list[dict]:
@@ -235,10 +252,7 @@ def study(device: str, quick: bool, log=print) -> tuple[list[dict], dict]:
             log(f"  {c['method']:17s} ny={c['ny']} {c['precision']} dt={dt:.3e} "
                 f"({row['dt_over_limit']:.2f}× limit): err {err:.3e} m, "
                 f"{cost:.3e} s/s {r['failure']}")
-        mask = pareto_front([r["wall_per_simulated_s"] for r in rows if r["load"] == load],
-                            [r["rms_error_m"] for r in rows if r["load"] == load])
-        for r, m in zip([r for r in rows if r["load"] == load], mask):
-            r["pareto"] = bool(m)
+    mark_front(rows)
     return rows, notes
 
 
@@ -274,8 +288,8 @@ def read_results(out: Path) -> tuple[list[dict], dict]:
             for k in ("dt", "dt_over_limit", "dt_over_se_limit", "wall_s", "wall_per_simulated_s",
                       "rms_error_m", "relative_error", "newton_per_step"):
                 r[k] = float(r[k])
-            r["pareto"] = r["pareto"] == "True"
             rows.append(r)
+    mark_front(rows)  # recomputed, so that a change of FRONT_RTOL needs no rerun
     return rows, json.loads((out / "pareto.json").read_text())
 
 
@@ -357,9 +371,13 @@ def write_md(rows, notes, path: Path, command: str, device: str, runtime: float,
                      f"{n['ref_error']:.1e} |")
     lines += ["", "![error against cost](pareto.png)", "",
               "Markers: integrator; colour: cells through the height (ny); hollow float32, "
-              "filled float64; dashed: the Pareto front; dotted: the estimated error of the "
+              "filled float64; dashed: the Pareto front (a point is dominated by one no "
+              f"costlier with an error at most {FRONT_RTOL:.0%} larger and better in one of the "
+              "two: closer errors are ties, far below the reference's own error); dotted: the "
+              "estimated error of the "
               "reference, d / (r − 1) with d the RMS difference of the two finest references and "
-              "r the ratio of successive differences (ny/4 → ny/2 over ny/2 → ny; r = 2^order); "
+              "r the ratio of successive differences (ny/4 → ny/2 over ny/2 → ny; "
+              "r = 2^order); "
               "errors near it are not resolved.", "",
               "## Pareto front", ""]
     for load in LOADS:
@@ -378,7 +396,42 @@ def write_md(rows, notes, path: Path, command: str, device: str, runtime: float,
             lines += [f"Failed: {r['method']} {r['precision']} {r['cells']} dt {r['dt']:.3e}: "
                       f"{r['failure']}" for r in failed]
         lines.append("")
-    lines += ["## Candidates", "",
+    lines += ["## By mesh", "",
+              "Explicit errors at one mesh across integrators, dt factors and precisions, and "
+              "the cheapest explicit point there; implicit points (float64) beside them.", "",
+              "| load | cells | explicit RMS error [m] (min–max) | cheapest explicit | "
+              "implicit: dt / SE limit → error [m], s/s |", "|---|---|---|---|---|"]
+    for load in LOADS:
+        for ny in sorted({r["ny"] for r in rows}):
+            ex = [r for r in rows if r["load"] == load and r["ny"] == ny
+                  and r["method"] in EXPLICIT and np.isfinite(r["rms_error_m"])]
+            im = [r for r in rows if r["load"] == load and r["ny"] == ny
+                  and r["method"] in IMPLICIT and np.isfinite(r["rms_error_m"])]
+            if not ex:
+                continue
+            errs = [r["rms_error_m"] for r in ex]
+            best = min(ex, key=lambda r: r["wall_per_simulated_s"])
+            imp = "; ".join(f"{r['method'].replace('implicit_', '')} {r['dt_over_se_limit']:.1f}"
+                            f" → {r['rms_error_m']:.3e}, {r['wall_per_simulated_s']:.2g}"
+                            for r in sorted(im, key=lambda r: (r["method"], r["dt"])))
+            lines.append(f"| {load} | {5 * ny}x{ny} | {min(errs):.4e} – {max(errs):.4e} | "
+                         f"{best['method']} {best['precision']} {best['dt_over_limit']:.2f}× "
+                         f"limit: {best['wall_per_simulated_s']:.2e} s/s | {imp or '–'} |")
+    spreads = []
+    for load in LOADS:
+        for ny in {r["ny"] for r in rows}:
+            errs = [r["rms_error_m"] for r in rows if r["load"] == load and r["ny"] == ny
+                    and r["method"] in EXPLICIT and np.isfinite(r["rms_error_m"])]
+            if errs:
+                spreads.append((max(errs) - min(errs)) / min(errs))
+    if spreads:
+        lines += ["", "At each mesh the explicit errors agree to within "
+                  f"{max(spreads):.1e} (relative): at steps bounded by stability "
+                  "(dt ≤ 2/ω_max, with ω_max many times the first-mode frequency) the "
+                  "time-stepping error is far below the spatial one, "
+                  "so the mesh sets the accuracy, and dt, integrator and precision only the cost "
+                  "(float32 round-off included)."]
+    lines += ["", "## Candidates", "",
               "Explicit (symplectic_euler, verlet, rk4): dt = 0.9, 0.5, 0.25 × each method's "
               "predicted critical step (rounded down so that 0.01 s is a whole number of steps), "
               "ny = 1, 2, 4, 8, float32 and float64. Implicit (implicit_euler, "
@@ -386,7 +439,13 @@ def write_md(rows, notes, path: Path, command: str, device: str, runtime: float,
               "float64 only, ny = 1 at 2, 8, 32 × and ny = 2 at 32 × the symplectic-Euler limit "
               "(dt rounded to the output grid; `dt_over_se_limit` in the CSV gives the factor "
               "run). Trimmed from the full 2, 8, 32 × on ny = 1, 2 in float32 and float64 to fit "
-              "a ~15 min study on this CPU.", ""]
+              "a ~15 min study on this CPU.", "",
+              "Caveats: the implicit points sit only on the two coarsest meshes, where the "
+              "spatial error (linear triangles locking in bending) dwarfs their time error, so "
+              "they show mostly their cost (Python-driven Newton, 2.7–35 s per simulated second "
+              "here); implicit Euler's numerical damping happens to lower the RMS error there by "
+              "up to 6%, which is no sign of accuracy. `--quick` uses ny = 1, 2, a ny = 8 "
+              "reference and fewer dt factors: a smoke test, not a result.", ""]
     path.write_text("\n".join(lines))
 
 

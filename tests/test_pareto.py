@@ -43,3 +43,11 @@ def test_short_candidate_and_error():
                         duration=0.05)
     err = pareto.rms_error(b["times"], b["u"], a["times"], a["u"])
     assert 0.0 < err < 1e-2 * np.abs(a["u"]).max()
+
+
+def test_pareto_front_tolerance():
+    cost = [1.0, 2.0, 3.0]
+    error = [1.0, 0.995, 0.5]
+    assert pareto.pareto_front(cost, error).tolist() == [True, True, True]
+    # Within 1%, the cheaper point wins the tie; a clearly smaller error still counts.
+    assert pareto.pareto_front(cost, error, rtol=0.01).tolist() == [True, False, True]
