@@ -487,6 +487,7 @@ def main(argv=None):
     if a.replot:
         rows, notes = read_results(out)
         runtime = notes["runtime_s"]
+        write_csv(rows, out / f"pareto{suffix}.csv")  # with the front recomputed
     else:
         start = time.perf_counter()
         rows, notes = study(a.device, a.quick)
