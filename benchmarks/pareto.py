@@ -344,9 +344,11 @@ def write_md(rows, notes, path: Path, command: str, device: str, runtime: float,
              "Regenerate (this page, `pareto.csv`, `pareto.png`):", "", "```sh", command, "```",
              "", f"Device `{device}`: {machine(device)}. "
              f"Whole study: {runtime / 60:.1f} min{' (--quick)' if quick else ''}. "
-             "Timings on the shared 2-core development VM are noisy (other jobs share the "
-             "cores; expect up to 2× between runs); errors are deterministic. GPU points are to "
-             "be added with `--device cuda`.", "",
+             + ("Timings on the shared 2-core development VM are noisy (other jobs share the "
+                "cores; expect up to 2× between runs); errors are deterministic. The same study "
+                "on an H100 is in [pareto_h100.md](pareto_h100.md)." if device == "cpu" else
+                "Each frame (0.01 s) is one graph launch plus a synchronisation, so the smallest "
+                "meshes are launch-bound: the CPU is faster there."), "",
              "## Problem", "",
              f"Clamped cantilever L = {LENGTH:g} m, h = {HEIGHT:g} m, E = {YOUNG:g} Pa, "
              f"ν = {POISSON}, ρ = {DENSITY:g} kg/m³, plane strain, StVK, from rest; (a) gravity "
