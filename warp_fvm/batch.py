@@ -286,7 +286,9 @@ class SweepResult:
                 lines.append(f"  {i}: {' '.join(ov) or '(base)'}: t = {f.time:.6g} s, total "
                              f"{f.total:.6g} J, probe ({f.probe_ux:.6g}, {f.probe_uy:.6g}) m")
         if self.out_dir is not None:
-            lines.append(f"wrote {self.out_dir}/<name>_<i>/ and {self.out_dir / 'sweep.csv'}")
+            last = len(self.variants) - 1
+            lines.append(f"wrote {self.out_dir}/{self.name}_0/ … {self.name}_{last}/ and "
+                         f"{self.out_dir / 'sweep.csv'}")
         return "\n".join(lines)
 
 

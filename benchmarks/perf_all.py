@@ -1,0 +1,66 @@
+"""Every performance measurement of docs/performance.md for one device, in one command.
+
+    python benchmarks/perf_all.py --device cpu|cuda [--tag NAME] [--out benchmarks/results]
+        [--quick]
+
+Runs, writing ``<out>/<script>_<tag>.*`` (tag default: the device kind, e.g. ``cpu``, ``cuda``):
+step_rate.py (atomic, gather, float64), compare.py (ours, numpy, Newton if importable, the
+bandwidth floor), determinism.py, sweep_rate.py and pareto.py (into ``<out>/pareto_<tag>/``).
+``--quick`` uses small sizes only (a smoke test of the pipeline, minutes on a CPU).
+"""
+
+import argparse
+import subprocess
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--tag", default=None)
+    p.add_argument("--out", type=Path, default=HERE / "results")
+    p.add_argument("--quick", action="store_true")
+    a = p.parse_args()
+    tag = a.tag or a.device.split(":")[0]
+    gpu = not a.device.startswith("cpu")
+    if a.quick:
+        sizes, big = "14x4,50x12", "50x12"
+    elif gpu:
+        sizes, big = "14x4,50x12,200x50,400x250,1000x500,2000x500", "1000x500"
+    else:
+        sizes, big = "14x4,50x12,100x25,200x50,400x250", "200x50"
+    out = a.out
+    out.mkdir(parents=True, exist_ok=True)
+    d = ["--device", a.device]
+    runs = [
+        ["step_rate.py", *d, "--sizes", sizes, "--csv", out / f"step_rate_{tag}_atomic.csv"],
+        ["step_rate.py", *d, "--sizes", sizes, "--assembly", "gather",
+         "--csv", out / f"step_rate_{tag}_gather.csv"],
+        ["step_rate.py", *d, "--sizes", sizes, "--precision", "float64",
+         "--csv", out / f"step_rate_{tag}_f64.csv"],
+        ["compare.py", *d, "--sizes", sizes, "--csv", out / f"compare_{tag}.csv",
+         "--png", out / f"compare_{tag}.png"],
+        ["determinism.py", *d, "--cells", big, "--steps", "300" if a.quick else "3000"],
+        ["sweep_rate.py", *d, "--ks", "1,4" if a.quick else "1,4,16,64",
+         "--csv", out / f"sweep_rate_{tag}.csv"],
+        ["pareto.py", *d, "--out", out / f"pareto_{tag}", *(["--quick"] if a.quick else [])],
+    ]
+    failed = []
+    for args in runs:
+        cmd = [sys.executable, str(HERE / args[0]), *map(str, args[1:])]
+        print(f"\n$ {' '.join(cmd)}", flush=True)
+        with open(out / f"{Path(args[0]).stem}_{tag}.log", "a") as log:
+            proc = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+            log.write(proc.stdout)
+        print(proc.stdout[-3000:])
+        if proc.returncode:
+            failed.append(args[0])
+    print("failed: " + ", ".join(failed) if failed else "all measurements done")
+    sys.exit(1 if failed else 0)
+
+
+if __name__ == "__main__":
+    main()
