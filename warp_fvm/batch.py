@@ -238,14 +238,8 @@ class BatchSimulation(Simulation):
         self.frame_x = self.frame_v = self.frame_psi = None
 
     def diagnostics(self) -> list[Frame]:
-        m, k, dev = self.model, self.model.k, self.device
-        self._sums.zero_()
-        self._min_det.fill_(np.inf)
-        wp.launch(k.element_diagnostics, m.triangle_count,
-                  inputs=[m.elements, self.state.x, self.energy_density, self.det_f, self._sums,
-                          self._min_det], device=dev)
-        wp.launch(k.node_diagnostics, m.vertex_count,
-                  inputs=[m.nodes, self.state.x, self.state.v, self.x0, self._sums], device=dev)
+        m = self.model
+        self._reduce()  # per-variant slots: the batched kernels index sums by variant
         sums = self._sums.numpy().reshape(-1, 3)
         work, min_det = m.loads.work.numpy(), self._min_det.numpy()
         x = self.state.x.numpy()

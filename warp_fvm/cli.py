@@ -177,11 +177,14 @@ class _StopFlag:
             signal.signal(s, handler)
 
 
-def _report(result, source: str, quiet: bool = False) -> int:
+def _report(result, source: str, quiet: bool = False, failure: str | None = None) -> int:
+    """Print the summary (unless quiet) and the failure or interruption line; the exit code.
+    ``failure``: the failure line's text after ``error: `` (default: from ``result.failure``)."""
     if not quiet:
         print(result.summary())
     if result.failure is not None:
-        print(f"error: {source}: simulation failed at {result.failure}", file=sys.stderr)
+        failure = failure or f"{source}: simulation failed at {result.failure}"
+        print(f"error: {failure}", file=sys.stderr)
         return EXIT_FAILED
     if result.interrupted:
         print(f"interrupted at step {result.steps}; every completed frame is saved",
@@ -235,18 +238,12 @@ def cmd_sweep(args) -> int:
         result = run_sweep(variants, device, out, usd=not args.no_usd,
                            use_graph=False if args.no_graph else None,
                            one_by_one=args.one_by_one, should_stop=stop)
-    if not args.quiet:
-        print(result.summary())
+    failure = None
     if result.failure is not None:
-        i, failure = result.failure
-        print(f"error: {variants[i][0].source}: variant {i} ({' '.join(variants[i][1])}): "
-              f"simulation failed at {failure}", file=sys.stderr)
-        return EXIT_FAILED
-    if result.interrupted:
-        print(f"interrupted at step {result.steps}; every completed frame is saved",
-              file=sys.stderr)
-        return EXIT_INTERRUPTED
-    return EXIT_OK
+        i, cause = result.failure
+        failure = (f"{variants[i][0].source}: variant {i} ({' '.join(variants[i][1])}): "
+                   f"simulation failed at {cause}")
+    return _report(result, variants[0][0].source, args.quiet, failure)
 
 
 def _progress(args):

@@ -140,7 +140,9 @@ class Simulation:
         """Ψ per triangle at the last ``diagnostics()`` [J/m²], shape [triangle_count]."""
         return self.energy_density.numpy().astype(np.float64)
 
-    def diagnostics(self) -> Frame:
+    def _reduce(self) -> None:
+        """Per-frame reductions on the device: Ψ and det F per triangle into energy_density and
+        det_f; kinetic, elastic and gravity sums into _sums; min det F into _min_det."""
         m, k, dev = self.model, self.model.k, self.device
         self._sums.zero_()
         self._min_det.fill_(np.inf)
@@ -149,6 +151,10 @@ class Simulation:
                           self._min_det], device=dev)
         wp.launch(k.node_diagnostics, m.vertex_count,
                   inputs=[m.nodes, self.state.x, self.state.v, self.x0, self._sums], device=dev)
+
+    def diagnostics(self) -> Frame:
+        m = self.model
+        self._reduce()
         kinetic, elastic, gravity = (float(s) for s in self._sums.numpy())
         work = float(m.loads.work.numpy()[0])
         probe = self.state.x[m.probe: m.probe + 1].numpy()[0].astype(np.float64)
