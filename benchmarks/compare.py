@@ -51,7 +51,7 @@ import warp as wp
 
 import numpy_baseline
 from warp_fvm import Simulation
-from warp_fvm.cli import quiet_warp
+from warp_fvm import quiet as quiet_warp
 
 HERE = Path(__file__).resolve().parent
 

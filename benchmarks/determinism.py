@@ -16,7 +16,7 @@ import numpy as np
 import warp as wp
 
 from warp_fvm import Simulation, load_scene
-from warp_fvm.cli import quiet_warp
+from warp_fvm import quiet as quiet_warp
 
 
 def run(device, cells, steps, deterministic, assembly, batch=100):

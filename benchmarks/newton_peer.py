@@ -27,8 +27,8 @@ import numpy as np
 import warp as wp
 
 from warp_fvm import load_scene
-from warp_fvm.geometry import dual_geometry
-from warp_fvm.material import lame
+from warp_fvm.core.geometry import dual_geometry
+from warp_fvm.core.materials import lame
 
 
 class NewtonBeam:

@@ -28,7 +28,7 @@ import time
 import numpy as np
 
 from warp_fvm import load_scene
-from warp_fvm.mesh import signed_areas
+from warp_fvm.core.mesh import signed_areas
 
 
 def lame(young, poisson, plane):

@@ -76,7 +76,7 @@ def make_scene(load: str, ny: int, method: str = "verlet", dt: float = 1e-4,
 
 def omega_max(ny: int) -> float:
     """ω_max of the ny mesh at rest (power iteration; the load does not enter)."""
-    from warp_fvm.stability import scene_omega_max
+    from warp_fvm.io.scene_build import scene_omega_max
 
     if ny not in _OMEGA:
         _OMEGA[ny] = scene_omega_max(make_scene("traction", ny))
@@ -85,7 +85,7 @@ def omega_max(ny: int) -> float:
 
 def limit(ny: int, method: str) -> float:
     """Predicted critical step of an explicit method (the symplectic-Euler one for implicit)."""
-    from warp_fvm.stability import critical_dt
+    from warp_fvm.core.stability import critical_dt
 
     return critical_dt(omega_max(ny), method if method in EXPLICIT else "symplectic_euler")
 
@@ -477,7 +477,7 @@ def main(argv=None):
     p.add_argument("--replot", action="store_true",
                    help="redraw pareto.png and pareto.md from OUT/pareto.csv and OUT/pareto.json")
     a = p.parse_args(argv)
-    from warp_fvm.cli import quiet_warp
+    from warp_fvm import quiet as quiet_warp
 
     quiet_warp()
     import warp as wp

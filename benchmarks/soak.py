@@ -33,8 +33,8 @@ def main():
     p.add_argument("--csv", type=Path, default=Path("out/soak.csv"))
     a = p.parse_args()
 
-    from warp_fvm import load_scene, run_scene
-    from warp_fvm.cli import quiet_warp
+    from warp_fvm import OutputOptions, RunControl, load_scene, run_scene
+    from warp_fvm import quiet as quiet_warp
 
     quiet_warp()
     dt = load_scene(a.scene).time.dt
@@ -53,7 +53,8 @@ def main():
         return False
 
     out = Path("out") / "soak"
-    result = run_scene(scene, a.device, out, usd=a.usd, should_stop=sample, keep_frames=False)
+    result = run_scene(scene, a.device, out, outputs=OutputOptions(usd=a.usd),
+                       control=RunControl(should_stop=sample, keep_frames=False))
     samples.append((result.steps, result.wall_time, rss_mib()))
     series = np.genfromtxt(out / "series.csv", delimiter=",", names=True)
     totals = series["total"]

@@ -22,8 +22,9 @@ from pathlib import Path
 import numpy as np
 
 from warp_fvm import Simulation, SimulationFailure, parse_scene
-from warp_fvm.cli import quiet_warp
-from warp_fvm.stability import critical_dt, scene_omega_max
+from warp_fvm import quiet as quiet_warp
+from warp_fvm.core.stability import critical_dt
+from warp_fvm.io.scene_build import scene_omega_max
 
 CELLS = ([7, 2], [14, 4], [28, 8], [56, 16])
 EXPLICIT = ("symplectic_euler", "verlet", "rk4")

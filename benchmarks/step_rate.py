@@ -16,7 +16,7 @@ from pathlib import Path
 import warp as wp
 
 from warp_fvm import Simulation, load_scene
-from warp_fvm.cli import quiet_warp
+from warp_fvm import quiet as quiet_warp
 
 
 def measure(device, nx, ny, steps, repeats, precision, assembly="atomic"):

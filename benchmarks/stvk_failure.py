@@ -16,8 +16,8 @@ import numpy as np
 import warp as wp
 
 from warp_fvm import Simulation, SimulationFailure, load_scene
-from warp_fvm.cli import quiet_warp
-from warp_fvm.material import lame, material_funcs
+from warp_fvm import quiet as quiet_warp
+from warp_fvm.core.materials import lame, material_funcs
 
 
 def p11(model: str, a: np.ndarray, lam: float, mu: float) -> np.ndarray:

@@ -7,8 +7,8 @@ order, so they agree to round-off. Recorded: benchmarks/results/sweep_rate_h100.
 """
 import sys, numpy as np, warp as wp
 from warp_fvm import Simulation, load_scene
-from warp_fvm.batch import BatchSimulation
-from warp_fvm.cli import quiet_warp
+from warp_fvm.sim.sweep import BatchSimulation
+from warp_fvm import quiet as quiet_warp
 
 quiet_warp()
 wp.init()

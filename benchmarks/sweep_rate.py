@@ -20,8 +20,8 @@ import numpy as np
 import warp as wp
 
 from warp_fvm import Simulation, load_scene
-from warp_fvm.batch import BatchSimulation
-from warp_fvm.cli import quiet_warp
+from warp_fvm.sim.sweep import BatchSimulation
+from warp_fvm import quiet as quiet_warp
 
 
 def scenes(nx, ny, k, precision):

@@ -17,7 +17,7 @@ import numpy as np
 
 import warp_fvm as wf
 from warp_fvm.cli import main as cli_main
-from warp_fvm.cli import quiet_warp
+from warp_fvm import quiet as quiet_warp
 
 
 def tapered_beam(length=4.0, root=1.2, tip=0.6, nx=16, ny=4):
@@ -58,7 +58,8 @@ def main() -> None:
     scene = tapered_scene()
     print(f"{scene.name}: {scene.mesh.vertex_count} vertices, {scene.mesh.triangle_count} "
           f"triangles, {scene.time.steps} steps")
-    result = wf.run_scene(scene, args.device, args.out, vtk=True, usd_color="von_mises")
+    result = wf.run_scene(scene, args.device, args.out,
+                          outputs=wf.OutputOptions(vtk=True, usd_color="von_mises"))
     print(result.summary())
     # The same pictures as the command line draws: the last frame, coloured by von Mises stress.
     cli_main(["render", args.out, "--frames", str(result.frame_count - 1), "--field", "von_mises"])

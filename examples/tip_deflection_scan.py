@@ -15,7 +15,7 @@ import argparse
 import numpy as np
 
 import warp_fvm as wf
-from warp_fvm.cli import quiet_warp
+from warp_fvm import quiet as quiet_warp
 
 YOUNG = [1.0e5, 1.25e5, 1.5e5, 2.0e5, 3.0e5, 4.0e5]  # Pa; much softer and a corner inverts
 

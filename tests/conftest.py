@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 import warp as wp
 
-from warp_fvm.cli import quiet_warp
+from warp_fvm import quiet as quiet_warp
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENES = ROOT / "scenes"

@@ -135,7 +135,7 @@ def test_scenes_command(capsys):
 def test_progress_line_on_a_terminal():
     import io
 
-    from warp_fvm.progress import Progress
+    from warp_fvm.cli.console import Progress
 
     class Tty(io.StringIO):
         def isatty(self):

@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 
 from conftest import beam
 from warp_fvm import SceneError, parse_scene
-from warp_fvm.mesh import build_mesh
+from warp_fvm.core.mesh import build_mesh
 
 scalars = st.one_of(st.none(), st.booleans(), st.integers(-10, 1000), st.integers(),
                     st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=8))
@@ -59,7 +59,8 @@ def test_scene_loader_never_crashes(edits):
 @given(extra=st.dictionaries(st.text(min_size=1, max_size=10), values, min_size=1, max_size=3))
 def test_unknown_top_level_keys_are_rejected(extra):
     data = copy.deepcopy(BASE)
-    known = set(data) | {"precision", "initial", "probe", "gravity", "fixed", "traction", "name"}
+    known = set(data) | {"precision", "initial", "probe", "gravity", "fixed", "traction", "name",
+                         "damping", "integrator"}
     extra = {k: v for k, v in extra.items() if k not in known}
     data.update(extra)
     if extra:
@@ -86,7 +87,7 @@ def test_mesh_validation_never_crashes(vertices, triangles):
     except SceneError as err:
         assert str(err).startswith("m.toml: mesh") and "\n" not in str(err)
     else:
-        from warp_fvm.mesh import signed_areas
+        from warp_fvm.core.mesh import signed_areas
 
         assert (signed_areas(mesh.vertices, mesh.triangles) > 0).all()
         assert np.isfinite(mesh.vertices).all()
@@ -98,10 +99,10 @@ def test_mesh_validation_never_crashes(vertices, triangles):
        jitter=st.floats(0.0, 0.3))
 def test_perturbed_valid_meshes_pass_and_validate(nx, ny, seed, jitter):
     """Interior jitter below half a cell keeps a rectangle valid; the geometry then holds."""
-    from warp_fvm.geometry import dual_geometry
-    from warp_fvm.mesh import rectangle
+    from warp_fvm.core.geometry import dual_geometry
+    from warp_fvm.core.mesh import rectangle
 
-    m = rectangle(float(nx), float(ny), (0.0, 0.0), (nx, ny), "alternate")
+    m = rectangle(float(nx), float(ny), cells=(nx, ny), diagonal="alternate")
     X = m.vertices.copy()
     inner = np.setdiff1d(np.arange(m.vertex_count), m.side_vertices("boundary"))
     X[inner] += np.random.default_rng(seed).uniform(-jitter, jitter, (len(inner), 2))

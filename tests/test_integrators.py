@@ -6,7 +6,8 @@ import pytest
 from conftest import SCENES, beam
 from warp_fvm import Simulation, SimulationFailure, load_scene, parse_scene
 from warp_fvm.cli import main
-from warp_fvm.stability import critical_dt, scene_omega_max
+from warp_fvm.core.stability import critical_dt
+from warp_fvm.io.scene_build import resolve, scene_omega_max
 
 EXPLICIT = ["symplectic_euler", "verlet", "rk4"]
 
@@ -107,10 +108,10 @@ def test_neo_hookean_survives_crush_where_stvk_fails(cpu):
 
 
 def test_auto_dt(cpu):
-    scene = parse_scene(vibrating(dt="auto"))
+    scene = resolve(parse_scene(vibrating(dt="auto")))
     dt_c = critical_dt(scene_omega_max(parse_scene(vibrating())))
     assert scene.dt_auto and scene.time.dt == pytest.approx(0.9 * dt_c)
-    rk = parse_scene(vibrating("rk4", dt="auto"))
+    rk = resolve(parse_scene(vibrating("rk4", dt="auto")))
     assert rk.time.dt == pytest.approx(0.9 * np.sqrt(2) * dt_c)
     from warp_fvm import SceneError
 

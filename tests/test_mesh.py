@@ -4,13 +4,13 @@ import numpy as np
 import pytest
 
 from warp_fvm.errors import SceneError
-from warp_fvm.geometry import dual_geometry
-from warp_fvm.mesh import build_mesh, rectangle, signed_areas
+from warp_fvm.core.geometry import dual_geometry
+from warp_fvm.core.mesh import build_mesh, rectangle, signed_areas
 
 
 @pytest.mark.parametrize("diagonal", ["right", "left", "alternate"])
 def test_rectangle_topology(diagonal):
-    m = rectangle(4.0, 2.0, (0.0, -1.0), (5, 3), diagonal)
+    m = rectangle(4.0, 2.0, cells=(5, 3), origin=(0.0, -1.0), diagonal=diagonal)
     assert m.vertex_count == 6 * 4 and m.triangle_count == 2 * 5 * 3
     assert (signed_areas(m.vertices, m.triangles) > 0).all()  # counter-clockwise
     np.testing.assert_allclose(m.vertices[m.side_vertices("left")][:, 0], 0.0)
@@ -34,7 +34,7 @@ def test_diagonal_directions():
 @pytest.mark.parametrize("diagonal", ["right", "alternate"])
 def test_dual_geometry(diagonal):
     rng = np.random.default_rng(1)
-    m = rectangle(3.0, 1.0, (0.0, 0.0), (7, 3), diagonal)
+    m = rectangle(3.0, 1.0, cells=(7, 3), diagonal=diagonal)
     X = m.vertices.copy()
     interior = np.setdiff1d(np.arange(m.vertex_count), m.side_vertices("boundary"))
     X[interior] += rng.uniform(-0.05, 0.05, (len(interior), 2))  # irregular interior

@@ -6,7 +6,7 @@ import numpy as np
 
 from conftest import ROOT, beam
 from warp_fvm import Simulation, parse_scene
-from warp_fvm.geometry import dual_geometry
+from warp_fvm.core.geometry import dual_geometry
 
 sys.path.insert(0, str(ROOT / "benchmarks"))
 import numpy_baseline  # noqa: E402

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from conftest import beam
-from warp_fvm import Simulation, parse_scene, run_scene
+from warp_fvm import OutputOptions, RunControl, Simulation, parse_scene, run_scene
 from warp_fvm.cli import main
-from warp_fvm.fields import TriangleFields, nodal_forces
-from warp_fvm.mesh import signed_areas
-from warp_fvm.plots import write_energy_plot
+from warp_fvm.core.fields import eval_fields, nodal_forces
+from warp_fvm.core.mesh import signed_areas
+from warp_fvm.io.plots import write_energy_plot
 
 def _installed(*modules):
     try:
@@ -50,7 +50,7 @@ def _nontrivial(img):
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("runs") / "beam"
-    result = run_scene(_scene(), "cpu", out, vtk=True, usd_color="von_mises")
+    result = run_scene(_scene(), "cpu", out, outputs=OutputOptions(vtk=True, usd_color="von_mises"))
     assert result.failure is None
     return out
 
@@ -67,7 +67,7 @@ def test_energy_png_written_and_skipped(tmp_path, run_dir, capsys, monkeypatch):
     assert main(["run", "free_compressed", "--out", str(tmp_path / "b"),
                  "--set", "time.duration=0.02", "--no-plot"]) == 0
     assert not (tmp_path / "b" / "energy.png").exists()
-    run_scene(_scene(0.01), "cpu", tmp_path / "c", plot=False)
+    run_scene(_scene(0.01), "cpu", tmp_path / "c", outputs=OutputOptions(plot=False))
     assert not (tmp_path / "c" / "energy.png").exists()
     (tmp_path / "c" / "series.csv").write_text("step,time\n")  # no rows: nothing to draw
     assert write_energy_plot(tmp_path / "c") is None
@@ -116,7 +116,7 @@ def test_render_animation(run_dir, tmp_path):
 
 def test_picture_data_match_the_simulation(run_dir, cpu):
     """Positions from the stage, fields and forces from the model: as the simulation has them."""
-    from warp_fvm.runfolder import RunFolder
+    from warp_fvm.io.runfolder import RunFolder
 
     run = RunFolder(run_dir)
     sim = Simulation(_scene(), cpu)
@@ -124,7 +124,7 @@ def test_picture_data_match_the_simulation(run_dir, cpu):
     np.testing.assert_allclose(run.positions(1), sim.positions(), rtol=0, atol=1e-6)
     np.testing.assert_allclose(run.velocities(1), sim.velocities(), rtol=0, atol=1e-6)
     assert run.time(1) == pytest.approx(0.01) and run.step(1) == 10
-    fields = TriangleFields(sim.model).compute(sim.positions())
+    fields = eval_fields(sim.model, sim.positions())
     sim.diagnostics()
     np.testing.assert_allclose(fields["energy"], sim.energy_densities(), rtol=1e-9, atol=1e-9)
     # At rest, the force is gravity plus the traction (active at t = 0, released at 0.02 s).
@@ -143,7 +143,7 @@ def test_stress_fields_of_a_uniaxial_stretch():
     sim = Simulation(scene, "cpu")
     a, lam, mu = 1.2, sim.model.lam, sim.model.mu
     x = sim.model.rest * [a, 1.0]
-    f = TriangleFields(sim.model).compute(x)
+    f = eval_fields(sim.model, x)
     e = 0.5 * (a * a - 1.0)
     sxx, syy, szz = (lam * e + 2 * mu * e) * a, lam * e / a, lam * e / a
     np.testing.assert_allclose(f["cauchy"][:, 0, 0], sxx, rtol=1e-12)
@@ -152,15 +152,15 @@ def test_stress_fields_of_a_uniaxial_stretch():
     np.testing.assert_allclose(f["cauchy"][:, 0, 1], 0.0, atol=1e-9)
     np.testing.assert_allclose(f["von_mises"], abs(sxx - syy), rtol=1e-12)  # σ_yy = σ_zz
     np.testing.assert_allclose(f["det_f"], a, rtol=1e-12)
-    stress = TriangleFields(Simulation(parse_scene(beam(material__plane="stress")), "cpu").model)
-    assert (stress.compute(x)["cauchy"][:, 2, 2] == 0).all()
+    stress = Simulation(parse_scene(beam(material__plane="stress")), "cpu").model
+    assert (eval_fields(stress, x)["cauchy"][:, 2, 2] == 0).all()
 
 
 # -- ParaView -------------------------------------------------------------------------------------
 def test_vtu_series_reopens_with_the_simulation_values(run_dir, cpu):
     import meshio
 
-    from warp_fvm.vtk import read_pvd
+    from warp_fvm.io.vtk import read_pvd
 
     scene = _scene()
     entries = read_pvd(run_dir / "beam.pvd")
@@ -183,7 +183,7 @@ def test_vtu_series_reopens_with_the_simulation_values(run_dir, cpu):
         np.testing.assert_array_equal(mesh.point_data["velocity"][:, :2], sim.velocities())
         np.testing.assert_array_equal(mesh.cell_data["energy_density"][0],
                                       sim.energy_densities())
-        fields = TriangleFields(sim.model).compute(sim.positions())
+        fields = eval_fields(sim.model, sim.positions())
         stress = mesh.cell_data["stress"][0].reshape(-1, 3, 3)
         np.testing.assert_allclose(stress, fields["cauchy"], rtol=1e-12, atol=1e-9)
         np.testing.assert_allclose(mesh.cell_data["det_f"][0], fields["det_f"], rtol=1e-12)
@@ -192,8 +192,8 @@ def test_vtu_series_reopens_with_the_simulation_values(run_dir, cpu):
 
 
 def test_vtk_flag_and_resume_keep_every_frame(tmp_path, capsys):
-    from warp_fvm.runner import resume_run
-    from warp_fvm.vtk import read_pvd
+    from warp_fvm.sim.runner import resume_run
+    from warp_fvm.io.vtk import read_pvd
 
     calls = {"n": 0}
 
@@ -201,16 +201,16 @@ def test_vtk_flag_and_resume_keep_every_frame(tmp_path, capsys):
         calls["n"] += 1
         return calls["n"] > 3
 
-    out, options = tmp_path / "r", {"vtk": True, "plot": False, "usd_thickness": 0.1,
-                                     "usd_color": "von_mises"}
-    part = run_scene(_scene(0.08), "cpu", out, checkpoint_every=2,
-                     should_stop=stop_after_3_frames, **options)
+    out, options = tmp_path / "r", OutputOptions(vtk=True, plot=False, usd_thickness=0.1,
+                                                 usd_color="von_mises")
+    part = run_scene(_scene(0.08), "cpu", out, outputs=options,
+                     control=RunControl(checkpoint_every=2, should_stop=stop_after_3_frames))
     assert part.interrupted and len(read_pvd(out / "beam.pvd")) == 4
     resume_run(out, "cpu")
     entries = read_pvd(out / "beam.pvd")
     assert [f for _, f in entries] == [f"vtk/frame_{k:04d}.vtu" for k in range(9)]
     # The resumed slab and its colours equal those of an uninterrupted run.
-    run_scene(_scene(0.08), "cpu", tmp_path / "w", **options)
+    run_scene(_scene(0.08), "cpu", tmp_path / "w", outputs=options)
     (stage_a, a), (stage_b, b) = (_stage_mesh(out / "beam.usd"),  # stages kept alive
                                   _stage_mesh(tmp_path / "w" / "beam.usd"))
     for attr_a, attr_b in ((a.GetPointsAttr(), b.GetPointsAttr()),
@@ -235,9 +235,9 @@ def _stage_mesh(path):
 @pytest.mark.parametrize("options", [{}, {"usd_thickness": 0.1, "usd_color": "energy"},
                                      {"usd_color": "det_f"}])
 def test_usd_passes_compliance_check(tmp_path, options):
-    from warp_fvm.usd import check_compliance
+    from warp_fvm.io.usd import check_compliance
 
-    run_scene(_scene(0.03), "cpu", tmp_path, plot=False, **options)
+    run_scene(_scene(0.03), "cpu", tmp_path, outputs=OutputOptions(plot=False, **options))
     checker, rules, problems = check_compliance(tmp_path / "beam.usd")
     assert rules and problems == [], (checker, problems)
 
@@ -245,7 +245,7 @@ def test_usd_passes_compliance_check(tmp_path, options):
 def test_compliance_check_is_not_vacuous(tmp_path):
     from pxr import Usd, UsdGeom
 
-    from warp_fvm.usd import check_compliance
+    from warp_fvm.io.usd import check_compliance
 
     stage = Usd.Stage.CreateNew(str(tmp_path / "bad.usda"))
     UsdGeom.Mesh.Define(stage, "/World")  # no defaultPrim, upAxis or metersPerUnit
@@ -256,7 +256,8 @@ def test_compliance_check_is_not_vacuous(tmp_path):
 
 def test_usd_slab_is_closed_and_outward(tmp_path):
     scene = _scene(0.03)
-    run_scene(scene, "cpu", tmp_path, plot=False, usd_thickness=0.2, usd_color="von_mises")
+    run_scene(scene, "cpu", tmp_path, outputs=OutputOptions(plot=False, usd_thickness=0.2,
+                                                          usd_color="von_mises"))
     _, mesh = _stage_mesh(tmp_path / "beam.usd")
     counts = np.array(mesh.GetFaceVertexCountsAttr().Get())
     indices = np.array(mesh.GetFaceVertexIndicesAttr().Get())
@@ -279,7 +280,7 @@ def test_usd_slab_is_closed_and_outward(tmp_path):
         area = signed_areas(p[:n, :2], scene.mesh.triangles).sum()
         assert volume == pytest.approx(0.2 * area, rel=1e-6) and area > 0.9 * 3.0 * 1.5
         if frame == 3:  # render reads the slab's bottom layer as the mesh
-            from warp_fvm.runfolder import RunFolder
+            from warp_fvm.io.runfolder import RunFolder
 
             np.testing.assert_array_equal(RunFolder(tmp_path).positions(3), p[:n, :2])
     colors = mesh.GetDisplayColorPrimvar()
@@ -295,7 +296,7 @@ def test_usd_slab_is_closed_and_outward(tmp_path):
     top = [c[np.argmax(stress.Get(t))] for t, c in zip(stress.GetAttr().GetTimeSamples(),
                                                        all_colors)
            if np.max(stress.Get(t)) == np.float32(peak)]
-    from warp_fvm.usd import colormap
+    from warp_fvm.io.usd import colormap
 
     np.testing.assert_allclose(top[0], colormap([1.0], 0.0, 1.0)[0], rtol=1e-6)
 
@@ -327,7 +328,7 @@ def test_bad_input_exits_2_with_one_line(args, expected, run_dir, tmp_path, caps
 
 @charts
 def test_render_a_run_without_usd(tmp_path, capsys):
-    run_scene(_scene(0.01), "cpu", tmp_path, usd=False, plot=False)
+    run_scene(_scene(0.01), "cpu", tmp_path, outputs=OutputOptions(usd=False, plot=False))
     assert main(["render", str(tmp_path)]) == 2
     assert "beam.usd: no USD stage" in capsys.readouterr().err
 

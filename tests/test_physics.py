@@ -6,11 +6,11 @@ import warp as wp
 
 from conftest import beam
 from warp_fvm import Simulation, parse_scene
-from warp_fvm.material import lame, material_funcs
+from warp_fvm.core.materials import lame, material_class
 
 
 def _material_kernel(model="stvk"):
-    law = material_funcs(wp.float64, model)
+    law = material_class(model).funcs(wp.float64)
     mat22d = wp.types.matrix((2, 2), wp.float64)
 
     @wp.kernel(module="unique")
@@ -105,11 +105,7 @@ def test_neo_hookean_restores_inverted_triangles(cpu):
 
 def elastic_forces(sim, x):
     """Nodal elastic forces [N] of positions x, from the simulation's own kernel."""
-    m = sim.model
-    xw = wp.array(x, dtype=m.k.vec2, device=sim.device)
-    f = wp.zeros(m.vertex_count, dtype=m.k.vec2, device=sim.device)
-    wp.launch(m.k.elastic_forces, m.triangle_count, inputs=[m.elements, xw, f], device=sim.device)
-    return f.numpy()
+    return sim.model.elastic_forces(x)
 
 
 def test_rigid_motions_give_zero_force(cpu):
@@ -154,7 +150,7 @@ def test_traction_total_and_work(cpu):
     """Σ nodal traction = t × side length; W = F·Δx for a free body pulled by a constant load."""
     scene = parse_scene(beam(fixed=None, traction=[{"side": "right", "value": [400.0, 0.0]}]))
     sim = Simulation(scene, cpu)
-    _, _, force, _ = sim.model.traction_entries()
+    _, _, force, _ = sim.model.traction_entries
     np.testing.assert_allclose(force.sum(axis=0), [400.0 * 1.5, 0.0], rtol=1e-14)
     sim.step(40)
     frame = sim.diagnostics()

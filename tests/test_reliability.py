@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from conftest import ROOT, SCENES
-from warp_fvm import load_scene, run_scene
+from warp_fvm import ExecutionOptions, OutputOptions, RunControl, load_scene, run_scene
 from warp_fvm.cli import main
-from warp_fvm.runner import resume_run
+from warp_fvm.sim.runner import resume_run
 
 
 def usd_frames(path, prim):
@@ -58,9 +58,11 @@ def test_signal_keeps_every_frame(sig, tmp_path):
     assert (out / "checkpoint.npz").exists()
 
 
-def _run(tmp_path, name, **kw):
+def _run(tmp_path, name, *, usd=True, deterministic=False, **control):
     scene = load_scene(SCENES / "traction_release.toml", ["time.duration=0.6"])
-    return run_scene(scene, "cpu", tmp_path / name, **kw), scene
+    return run_scene(scene, "cpu", tmp_path / name, outputs=OutputOptions(usd=usd),
+                     execution=ExecutionOptions(deterministic=deterministic),
+                     control=RunControl(**control)), scene
 
 
 def test_resume_equals_uninterrupted_run_bitwise(tmp_path):
@@ -94,7 +96,7 @@ def test_resume_from_older_checkpoint_drops_later_frames(tmp_path):
 
     _run(tmp_path, "part", checkpoint_every=8, should_stop=stop)
     # Simulate a hard kill after frame 30: the last checkpoint is the one of frame 24.
-    import warp_fvm.checkpoint as ck
+    import warp_fvm.io.checkpoint as ck
 
     part = tmp_path / "part"
     data = dict(np.load(part / ck.CHECKPOINT_FILE))
@@ -157,9 +159,9 @@ def test_no_warning_for_plain_scene(tmp_path, capsys):
 def test_gmsh_physical_groups_round_trip(tmp_path):
     """A gmsh file with physical groups: groups become sides usable by fixed and traction."""
     meshio = pytest.importorskip("meshio")
-    from warp_fvm.mesh import rectangle
+    from warp_fvm.core.mesh import rectangle
 
-    m = rectangle(2.0, 1.0, (0.0, 0.0), (4, 2), "alternate")
+    m = rectangle(2.0, 1.0, cells=(4, 2), diagonal="alternate")
     pts = np.column_stack([m.vertices, np.zeros(m.vertex_count)])
     cells = [("triangle", m.triangles[:, [0, 2, 1]]),  # clockwise on purpose: flipped on read
              ("line", m.sides["left"]), ("line", m.sides["right"])]
@@ -183,5 +185,5 @@ def test_gmsh_physical_groups_round_trip(tmp_path):
 def test_cooks_membrane_scene_runs(tmp_path):
     scene = load_scene("cooks_membrane", ["time.duration=0.01"])
     assert {"left", "right", "top", "bottom"} <= set(scene.mesh.sides)
-    result = run_scene(scene, "cpu", tmp_path / "o", usd=False)
+    result = run_scene(scene, "cpu", tmp_path / "o", outputs=OutputOptions(usd=False))
     assert result.failure is None and result.frames[-1].probe_uy > 0

@@ -6,7 +6,7 @@ import pytest
 
 from conftest import SCENES, beam
 from warp_fvm import SceneError, load_scene, parse_scene
-from warp_fvm.schema import apply_override, parse_toml_value
+from warp_fvm.io.schema import apply_override, parse_toml_value
 
 ISSUE_SCHEMA = '''
 name = "cantilever_gravity"

@@ -8,9 +8,9 @@ import pytest
 
 from conftest import SCENES
 from warp_fvm import load_scene
-from warp_fvm.batch import BatchSimulation, expand_sweep, run_sweep
+from warp_fvm.sim.sweep import expand_sweep, run_sweep, stacked_simulation
 from warp_fvm.cli import main
-from warp_fvm.runner import run_scene
+from warp_fvm.sim.runner import OutputOptions, run_scene
 
 
 def read_series(path):
@@ -36,7 +36,8 @@ def test_sweep_of_young_equals_single_runs(tmp_path, cpu, precision):
     for i, young in enumerate([1e5, 1.5e5, 2e5]):
         scene = load_scene(SCENES / "cantilever_traction.toml",
                            common + [f"material.young={young}"])
-        single = run_scene(scene, cpu, tmp_path / f"single_{i}", usd=False, plot=False)
+        single = run_scene(scene, cpu, tmp_path / f"single_{i}",
+                           outputs=OutputOptions(usd=False, plot=False))
         head, batched = read_series(out / f"cantilever_traction_{i}" / "series.csv")
         _, alone = read_series(single.out_dir / "series.csv")
         assert batched.shape == alone.shape and batched.shape[0] == 11
@@ -67,7 +68,8 @@ def test_sweep_meshes_and_product_with_gravity(tmp_path, cpu):
         scene = load_scene(SCENES / "cantilever_gravity.toml",
                            common + [f"mesh.cells=[{cells[0]},{cells[1]}]",
                                      f"material.density={rho}"])
-        single = run_scene(scene, cpu, tmp_path / f"single_{i}", usd=False, plot=False)
+        single = run_scene(scene, cpu, tmp_path / f"single_{i}",
+                           outputs=OutputOptions(usd=False, plot=False))
         _, batched = read_series(folder / "series.csv")
         _, alone = read_series(single.out_dir / "series.csv")
         np.testing.assert_allclose(batched, alone, rtol=1e-12, atol=1e-12)
@@ -77,7 +79,7 @@ def test_sweep_meshes_and_product_with_gravity(tmp_path, cpu):
 def test_sweep_positions_match_and_one_by_one(tmp_path, cpu):
     scenes = [load_scene(SCENES / "cantilever_traction.toml",
                          ["time.duration=0.02", f"material.poisson={nu}"]) for nu in (0.2, 0.4)]
-    batch = BatchSimulation(scenes, cpu)
+    batch = stacked_simulation(scenes, cpu)
     batch.step(20)
     r = run_sweep([(s, []) for s in scenes], cpu, tmp_path / "obo", usd=False, one_by_one=True)
     assert r.failure is None and r.steps == 20

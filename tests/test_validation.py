@@ -13,7 +13,7 @@ import pytest
 import warp as wp
 
 from warp_fvm import Simulation, parse_scene, rectangle
-from warp_fvm.material import lame
+from warp_fvm.core.materials import lame
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks" / "validation"))
 
@@ -71,7 +71,7 @@ def p1_energy(X, T, x, model, lam, mu):
 
 def perturbed_mesh(rng, cells=(8, 4), length=2.0, height=1.0, amount=0.3, diagonal="right"):
     """A rectangle mesh with its interior vertices moved randomly by up to ``amount`` cells."""
-    mesh = rectangle(length, height, (0.0, 0.0), cells, diagonal)
+    mesh = rectangle(length, height, cells=cells, diagonal=diagonal)
     X = mesh.vertices.copy()
     interior = ~np.isin(np.arange(len(X)), mesh.sides["boundary"])
     cell = np.array([length / cells[0], height / cells[1]])
@@ -90,11 +90,7 @@ def triangles_scene(X, T, model):
 
 def warp_forces(sim, x):
     """Nodal elastic forces [N] of positions x from the simulation's own kernel."""
-    m = sim.model
-    xw = wp.array(x, dtype=m.k.vec2, device=sim.device)
-    f = wp.zeros(m.vertex_count, dtype=m.k.vec2, device=sim.device)
-    wp.launch(m.k.elastic_forces, m.triangle_count, inputs=[m.elements, xw, f], device=sim.device)
-    return f.numpy()
+    return sim.model.elastic_forces(x)
 
 
 @pytest.mark.parametrize("model", MODELS)
@@ -150,7 +146,7 @@ def test_patch_test_affine_deformation(cpu, model):
     x = X @ A.T + [0.4, -0.2]
     sim.state.x.assign(x)
     frame = sim.diagnostics()
-    psi, det = sim.energy_densities(), sim.det_f.numpy()
+    psi, det = sim.energy_densities(), sim.det_f()
     assert np.ptp(det) <= 1e-13 and det[0] == pytest.approx(np.linalg.det(A), rel=1e-13)
     assert psi.min() > 0 and np.ptp(psi) <= 1e-11 * psi.max()
     lam, mu = lame(YOUNG, POISSON)

@@ -52,7 +52,9 @@ from pathlib import Path
 
 import numpy as np
 
-from warp_fvm import Model, Simulation, parse_scene, run_scene
+from warp_fvm.core.stability import critical_dt
+from warp_fvm.io.scene_build import scene_omega_max
+from warp_fvm import OutputOptions, RunControl, Simulation, parse_scene, run_scene
 
 LENGTH, HEIGHT, YOUNG, POISSON, DENSITY, TRACTION = 10.0, 0.5, 1.0e5, 0.3, 100.0, -1.0
 KAPPA, BETA1 = 5.0 / 6.0, 1.875104068711961
@@ -129,7 +131,7 @@ def beam_scene(cells, diagonal="alternate", model="linear", dt=1e-3, duration=1.
 @functools.cache
 def stable_dt(cells, diagonal, model, safety=0.9) -> float:
     """0.9 × the predicted critical step 2/ω_max of the mesh [s]."""
-    return safety * Model(parse_scene(beam_scene(cells, diagonal, model)), "cpu").critical_dt()
+    return safety * critical_dt(scene_omega_max(parse_scene(beam_scene(cells, diagonal, model))))
 
 
 def static_deflection(cells, diagonal="alternate", model="linear", tolerance=1e-5):
@@ -137,7 +139,8 @@ def static_deflection(cells, diagonal="alternate", model="linear", tolerance=1e-
     dt = stable_dt(cells, diagonal, model)
     c = 2 * (2 * np.pi * theory()["f_t"])  # critical damping of the first mode
     scene = parse_scene(beam_scene(cells, diagonal, model, dt, 400.0, c, tolerance))
-    result = run_scene(scene, "cpu", None, usd=False, keep_frames=False)
+    result = run_scene(scene, "cpu", None, outputs=OutputOptions(usd=False),
+                       control=RunControl(keep_frames=False))
     if not result.at_rest:
         raise RuntimeError(f"{cells} {diagonal} {model}: not at rest after {result.steps} steps")
     return result.frames[-1].probe_uy, result.steps
@@ -249,7 +252,7 @@ def main(argv=None):
     p.add_argument("--quick", action="store_true", help="coarse meshes only (about a minute)")
     p.add_argument("--out", default="docs", help="folder for beam.csv and beam.png")
     args = p.parse_args(argv)
-    from warp_fvm.cli import quiet_warp
+    from warp_fvm import quiet as quiet_warp
 
     quiet_warp()
     th = theory()

@@ -41,7 +41,9 @@ from pathlib import Path
 
 import numpy as np
 
-from warp_fvm import Model, Simulation, load_scene, parse_scene
+from warp_fvm.core.stability import critical_dt
+from warp_fvm.io.scene_build import scene_omega_max
+from warp_fvm import Simulation, load_scene, parse_scene
 
 YOUNG, POISSON, DENSITY = 1.0e5, 0.3, 100.0
 PROBLEMS = {
@@ -77,7 +79,7 @@ def static_probe(problem: str, n: int, dt_coarse: tuple[int, float] | None = Non
     """Probe u_y [m] at rest and the steps taken. The step is 0.8 × the critical step, which
     scales exactly as 1/n on these self-similar meshes: computed once on a coarse mesh
     ``dt_coarse = (n0, dt_crit(n0))`` (power iteration is slow on the finest meshes)."""
-    n0, crit0 = dt_coarse or (n, Model(parse_scene(static_scene(problem, n)), "cpu").critical_dt())
+    n0, crit0 = dt_coarse or (n, critical_dt(scene_omega_max(parse_scene(static_scene(problem, n)))))
     dt = 0.8 * crit0 * n0 / n
     sim = Simulation(parse_scene(static_scene(problem, n, dt, tolerance)), "cpu")
     best, stalled = np.inf, 0
@@ -105,7 +107,7 @@ def richardson(values) -> float:
 
 
 def space_study(problem: str, levels) -> list[dict]:
-    crit = (levels[0], Model(parse_scene(static_scene(problem, levels[0])), "cpu").critical_dt())
+    crit = (levels[0], critical_dt(scene_omega_max(parse_scene(static_scene(problem, levels[0])))))
     values, rows = [], []
     for n in levels:
         uy, steps = static_probe(problem, n, crit)
@@ -181,7 +183,7 @@ def main(argv=None):
     p.add_argument("--quick", action="store_true", help="fewer refinements (seconds)")
     p.add_argument("--out", default="docs", help="folder for convergence.csv and .png")
     args = p.parse_args(argv)
-    from warp_fvm.cli import quiet_warp
+    from warp_fvm import quiet as quiet_warp
 
     quiet_warp()
     levels = QUICK_LEVELS if args.quick else SPACE_LEVELS

@@ -181,7 +181,7 @@ def main(argv=None):
     p.add_argument("--quick", action="store_true", help="fewer refinements")
     p.add_argument("--out", default="docs", help="folder for the PNGs and energy.csv")
     args = p.parse_args(argv)
-    from warp_fvm.cli import quiet_warp
+    from warp_fvm import quiet as quiet_warp
 
     quiet_warp()
     out = Path(args.out)

@@ -17,7 +17,7 @@ from warp_fvm.mesh import rectangle
 
 
 def cook(nx: int, ny: int):
-    m = rectangle(1.0, 1.0, (0.0, 0.0), (nx, ny), "right")
+    m = rectangle(1.0, 1.0, cells=(nx, ny), diagonal="right")
     s, t = m.vertices[:, 0], m.vertices[:, 1]
     y_low = 0.44 * s  # bottom edge from (0, 0) to (0.48, 0.44)
     y_high = 0.44 + 0.16 * s  # top edge from (0, 0.44) to (0.48, 0.60)

@@ -1,0 +1,177 @@
+"""``warp-fvm run``, ``resume``, ``sweep`` and ``scenes``: parsers and commands."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..errors import SceneError
+from .console import EXIT_OK, Progress, StopFlag, report, select_device
+
+RUN_DESCRIPTION = """\
+Simulate a scene and print a summary. Writes into DIR (default out/<name>):
+  <name>.usd     animated USD stage (unless --no-usd)
+  series.csv     per frame: energies [J], min det F, probe displacement [m]
+  energy.png     energies against time (unless --no-plot; needs matplotlib)
+  run.json       scene and options, for 'warp-fvm resume' and 'warp-fvm render'
+  vtk/, <name>.pvd  ParaView time series (with --vtk)"""
+
+
+SWEEP_DESCRIPTION = """\
+Run the variants of a scene together: the meshes of all variants are stacked
+and stepped by one set of kernel launches. A --set whose value is a list
+sweeps when the key's value is a scalar (material.young=[1e5,1.5e5]) or when
+the list holds lists (mesh.cells=[[14,4],[28,8]]); several give the cartesian
+product; other --set apply to every variant. time.*, precision, integrator.*,
+material.model, gravity and damping must be equal across variants. Writes:
+  DIR/<name>_<i>/   series.csv, <name>_<i>.usd (unless --no-usd), run.json
+  DIR/sweep.csv     per variant: overrides, steps and the final energies
+The first failing variant stops the batch (exit 3, naming the variant)."""
+
+
+def add_device_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--device", default="cpu", help="Warp device: cpu, cuda or cuda:N "
+                                                   "(default: cpu)")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress line and no summary (warnings and errors still print)")
+    p.add_argument("--no-graph", action="store_true",
+                   help="launch kernels one by one instead of replaying a captured graph")
+
+
+def add_parsers(sub) -> None:
+    """Add ``run``, ``sweep``, ``resume`` and ``scenes`` to an argparse subparsers object."""
+    from ..io.scene import DEFAULT_SCENE
+
+    run = sub.add_parser("run", help="simulate a scene and write its outputs",
+                         description=RUN_DESCRIPTION,
+                         formatter_class=argparse.RawDescriptionHelpFormatter)
+    run.add_argument("scene", nargs="?", default=DEFAULT_SCENE, metavar="SCENE",
+                     help=f"scene file, or the name of a built-in scene (default: {DEFAULT_SCENE})")
+    add_device_flags(run)
+    run.add_argument("--out", type=Path, default=None, metavar="DIR",
+                     help="output folder (default: out/<name>)")
+    run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a scene key by dotted path, the value parsed as TOML "
+                          "(e.g. --set material.young=1.5e5 --set mesh.cells=[28,8]); repeatable")
+    run.add_argument("--no-usd", action="store_true", help="write no USD stage")
+    run.add_argument("--usd-thickness", type=float, default=0.0, metavar="T",
+                     help="extrude the USD mesh to a closed slab T metres thick (top, bottom and "
+                          "side walls, normals outward), for renderers (default: 0, flat)")
+    run.add_argument("--usd-color", default="none", metavar="FIELD",
+                     help="add a per-face displayColor to the stage from energy, von_mises or "
+                          "det_f (viridis over the field's range across the run; default: none)")
+    run.add_argument("--vtk", action="store_true",
+                     help="also write a ParaView time series: DIR/vtk/frame_NNNN.vtu and "
+                          "DIR/<name>.pvd (displacement, velocity, energy density, stress)")
+    run.add_argument("--no-plot", action="store_true",
+                     help="do not draw DIR/energy.png (drawn only when matplotlib is installed)")
+    run.add_argument("--checkpoint-every", type=int, default=None, metavar="N",
+                     help="save the full state every N output frames (and on interruption), "
+                          "so that 'warp-fvm resume DIR' can continue the run")
+    run.add_argument("--assembly", choices=("atomic", "gather"), default="atomic",
+                     help="nodal force assembly: 'atomic' (per-triangle scatter with atomics, "
+                          "two kernels per step) or 'gather' (one fused kernel per step, each "
+                          "vertex sums its triangles in a fixed order: deterministic on CUDA; "
+                          "symplectic_euler only)")
+    run.add_argument("--deterministic", action="store_true",
+                     help="bit-exact repeats on CUDA (Warp's deterministic atomics; slower). "
+                          "CPU runs are deterministic anyway")
+    sweep = sub.add_parser("sweep", help="run many variants of a scene batched on one device",
+                           description=SWEEP_DESCRIPTION,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+    sweep.add_argument("scene", metavar="SCENE", help="scene file or built-in scene name")
+    add_device_flags(sweep)
+    sweep.add_argument("--set", dest="overrides", action="append", default=[],
+                       metavar="KEY=VALUE", help="override a scene key; a list value sweeps "
+                       "(e.g. --set material.young=[1e5,2e5] --set mesh.cells=[[14,4],[28,8]]); "
+                       "repeatable")
+    sweep.add_argument("--out", type=Path, default=None, metavar="DIR",
+                       help="output folder (default: out/<name>_sweep)")
+    sweep.add_argument("--no-usd", action="store_true", help="write no USD stages")
+    sweep.add_argument("--one-by-one", action="store_true",
+                       help="run the variants one after the other instead of batched")
+    resume = sub.add_parser("resume", help="continue a run from its last checkpoint",
+                            description="Continue the run in DIR (started with "
+                                        "--checkpoint-every) from its last checkpoint, with the "
+                                        "scene and output options recorded in DIR/run.json; "
+                                        "frames written after that checkpoint are dropped.")
+    resume.add_argument("dir", type=Path, metavar="DIR", help="the run's output folder")
+    add_device_flags(resume)
+    sub.add_parser("scenes", help="list the built-in scenes",
+                   description="List the scenes shipped with warp-fvm (name and file); "
+                               "'warp-fvm run NAME' runs one.")
+
+
+def cmd_run(args) -> int:
+    from ..core.fields import FIELDS
+    from ..io.scene import load_scene
+    from ..sim.runner import ExecutionOptions, OutputOptions, RunControl, run_scene
+
+    if args.checkpoint_every is not None and args.checkpoint_every < 1:
+        raise SceneError("must be >= 1", "--checkpoint-every", None, args.checkpoint_every)
+    if not args.usd_thickness >= 0.0 or args.usd_thickness == float("inf"):
+        raise SceneError("must be a finite number >= 0 [m]", "--usd-thickness", None,
+                         args.usd_thickness)
+    if args.usd_color not in ("none", *FIELDS):
+        raise SceneError(f"unknown field (choose none, {', '.join(FIELDS)})", "--usd-color",
+                         None, args.usd_color)
+    scene = load_scene(args.scene, args.overrides)
+    if args.assembly == "gather" and scene.integrator.method != "symplectic_euler":
+        raise SceneError(f"is implemented for symplectic_euler only, not "
+                         f"{scene.integrator.method}", "--assembly", None, "gather")
+    device = select_device(args.device)
+    out = args.out if args.out is not None else Path("out") / scene.name
+    progress = None if args.quiet else Progress()
+    outputs = OutputOptions(usd=not args.no_usd, vtk=args.vtk, usd_thickness=args.usd_thickness,
+                            usd_color=None if args.usd_color == "none" else args.usd_color,
+                            plot=not args.no_plot)
+    execution = ExecutionOptions(use_graph=False if args.no_graph else None,
+                                 deterministic=args.deterministic, assembly=args.assembly)
+    with StopFlag() as stop:
+        result = run_scene(scene, device, out, outputs=outputs, execution=execution,
+                           control=RunControl(checkpoint_every=args.checkpoint_every,
+                                              should_stop=stop, on_frame=progress,
+                                              keep_frames=False))
+    if progress is not None:
+        progress.close()
+    return report(result, scene.source, args.quiet)
+
+
+def cmd_sweep(args) -> int:
+    from ..sim.sweep import expand_sweep, run_sweep
+
+    variants = expand_sweep(args.scene, args.overrides)
+    device = select_device(args.device)
+    out = args.out if args.out is not None else Path("out") / f"{variants[0][0].name}_sweep"
+    with StopFlag() as stop:
+        result = run_sweep(variants, device, out, usd=not args.no_usd,
+                           use_graph=False if args.no_graph else None,
+                           one_by_one=args.one_by_one, should_stop=stop)
+    failure = None
+    if result.failure is not None:
+        i, cause = result.failure
+        failure = (f"{variants[i][0].source}: variant {i} ({' '.join(variants[i][1])}): "
+                   f"simulation failed at {cause}")
+    return report(result, variants[0][0].source, args.quiet, failure)
+
+
+def cmd_resume(args) -> int:
+    from ..sim.runner import RunControl, resume_run
+
+    device = select_device(args.device)
+    progress = None if args.quiet else Progress()
+    with StopFlag() as stop:
+        result = resume_run(args.dir, device, use_graph=False if args.no_graph else None,
+                            control=RunControl(should_stop=stop, on_frame=progress,
+                                               keep_frames=False))
+    if progress is not None:
+        progress.close()
+    return report(result, str(args.dir), args.quiet)
+
+
+def cmd_scenes(_args) -> int:
+    from ..io.scene import BUILTIN_DIR, builtin_scenes
+
+    for name in builtin_scenes():
+        print(f"{name:28s} {BUILTIN_DIR / (name + '.toml')}")
+    return EXIT_OK

@@ -1,0 +1,117 @@
+"""Per-frame reductions on the device: energies and min det F, per variant.
+
+For a state (x, v) with x0 the positions at t = 0 (all sums float64):
+
+    kinetic   K = ½ Σ_i M_i |v_i|²
+    elastic   U = Σ_e Ψ(F^e) A_e
+    gravity   G = −Σ_i M_i g · (x_i − x0_i)     (free vertices; potential relative to the start)
+    min det F = min_e det F^e
+
+plus Ψ and det F per triangle (kept for the writers). In a model of several variants each sum
+and the minimum are accumulated in the slot of the triangle's or vertex's variant.
+"""
+
+
+import functools
+from dataclasses import asdict, dataclass
+from types import SimpleNamespace
+
+import numpy as np
+import warp as wp
+
+from .kernels import make_kernels, module_options
+
+
+SERIES_COLUMNS = ("step", "time", "kinetic", "elastic", "gravity", "external_work", "total",
+                  "min_det_f", "probe_ux", "probe_uy")
+
+
+@dataclass(frozen=True)
+class Frame:
+    """Diagnostics of one output frame (energies [J], displacements [m]).
+
+    external_work: work of the tractions (and control forces) so far; total = kinetic +
+    elastic + gravity − external_work, which the exact dynamics conserves; probe_ux/uy: the
+    displacement x − X of the probe point.
+    """
+
+    step: int
+    time: float
+    kinetic: float
+    elastic: float
+    gravity: float
+    external_work: float
+    total: float
+    min_det_f: float
+    probe_ux: float
+    probe_uy: float
+
+    def row(self) -> tuple:
+        return tuple(asdict(self)[c] for c in SERIES_COLUMNS)
+
+
+@functools.cache
+def make_diagnostic_kernels(precision, material, batched: bool = False,
+                            deterministic: bool = False) -> SimpleNamespace:
+    options = module_options(deterministic)
+    k = make_kernels(precision, material, batched, deterministic)
+    S, C, vec2 = k.S, k.C, k.vec2
+
+    @wp.kernel(module="unique", module_options=options)
+    def element_diagnostics(e: k.Elements, x: wp.array(dtype=vec2),
+                            energy_density: wp.array(dtype=C), det: wp.array(dtype=C),
+                            sums: wp.array(dtype=wp.float64), min_det: wp.array(dtype=C)):
+        """Ψ(F^e), det F^e per triangle; sums[3 s + 1] += Ψ A_e; min_det[s] = min det F."""
+        tid = wp.tid()
+        F = k.deformation_gradient(e, e.tri[tid], x, tid)
+        psi = k.law.energy(F, k.lame_lam(e, tid), k.lame_mu(e, tid))
+        J = wp.determinant(F)
+        energy_density[tid] = psi
+        det[tid] = J
+        slot = k.element_slot(e, tid)
+        wp.atomic_add(sums, 3 * slot + 1, wp.float64(psi * e.area[tid]))
+        wp.atomic_min(min_det, slot, J)
+
+    @wp.kernel(module="unique", module_options=options)
+    def node_diagnostics(nodes: k.Nodes, x: wp.array(dtype=vec2), v: wp.array(dtype=vec2),
+                         x0: wp.array(dtype=vec2), sums: wp.array(dtype=wp.float64)):
+        """sums[3 s] += ½ M |v|² (kinetic), sums[3 s + 2] += −M g · (x − x0) (gravity)."""
+        i = wp.tid()
+        m = nodes.mass[i]
+        vi = v[i]
+        base = 3 * k.node_slot(nodes, i)
+        wp.atomic_add(sums, base, wp.float64(S(0.5) * m * wp.dot(vi, vi)))
+        if nodes.inv_mass[i] > S(0.0):
+            wp.atomic_add(sums, base + 2, wp.float64(-m * wp.dot(nodes.gravity, x[i] - x0[i])))
+
+    return SimpleNamespace(element_diagnostics=element_diagnostics,
+                           node_diagnostics=node_diagnostics)
+
+
+class Reductions:
+    """Device buffers and launches of the per-frame reductions of one model."""
+
+    def __init__(self, model):
+        self.model = model
+        self.kernels = make_diagnostic_kernels(model.precision, model.law, model.k.batched,
+                                               model.deterministic)
+        dev, C, s = model.device, model.k.C, model.variant_count
+        self.sums = wp.zeros(3 * s, dtype=wp.float64, device=dev)
+        self.min_det = wp.zeros(s, dtype=C, device=dev)
+        self.energy_density = wp.zeros(model.triangle_count, dtype=C, device=dev)
+        self.det_f = wp.zeros(model.triangle_count, dtype=C, device=dev)
+
+    def run(self, state, x0) -> SimpleNamespace:
+        """Reduce ``state``; returns per variant ``kinetic``, ``elastic``, ``gravity`` [J],
+        ``min_det_f`` (numpy [variant_count], float64)."""
+        m, dev = self.model, self.model.device
+        self.sums.zero_()
+        self.min_det.fill_(np.inf)
+        wp.launch(self.kernels.element_diagnostics, m.triangle_count,
+                  inputs=[m.elements, state.x, self.energy_density, self.det_f, self.sums,
+                          self.min_det], device=dev)
+        wp.launch(self.kernels.node_diagnostics, m.vertex_count,
+                  inputs=[m.nodes, state.x, state.v, x0, self.sums], device=dev)
+        sums = self.sums.numpy().reshape(-1, 3)
+        return SimpleNamespace(kinetic=sums[:, 0], elastic=sums[:, 1], gravity=sums[:, 2],
+                               min_det_f=self.min_det.numpy().astype(np.float64))

@@ -1,0 +1,105 @@
+"""Critical time step of the explicit step, from the highest eigenfrequency of M⁻¹K.
+
+Linearising the scheme at the rest state (F = I) gives small-strain elasticity: with the
+displacement gradient H = D_u D0⁻¹ per triangle, ε = ½(H + Hᵀ), σ = λ tr(ε) I + 2μ ε, the nodal
+force is f_i = σ g_i (the clever rewrite with P ≈ σ), so K u = −f(u). Symplectic Euler on
+M ü = −K u is stable iff Δt ω_max ≤ 2, where ω_max² is the largest eigenvalue of M⁻¹K over the
+free vertices.
+
+``omega_max`` runs power iteration on the symmetric form M^{-½} K M^{-½} (matrix-free, float64
+numpy); its Rayleigh quotient converges to ω_max² from below. ``element_bound`` gives the
+classical upper bound max_e ω_e (each triangle alone with its lumped masses ρA_e/3).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .geometry import DualGeometry
+
+
+def stiffness_apply(geometry: DualGeometry, triangles: np.ndarray, lam: float, mu: float,
+                    u: np.ndarray) -> np.ndarray:
+    """K u [N] for displacements u [m], shape [vertex_count, 2] (rest-state linear elasticity)."""
+    ui, uj, uk = u[triangles[:, 0]], u[triangles[:, 1]], u[triangles[:, 2]]
+    Du = np.stack([uj - ui, uk - ui], axis=-1)
+    H = Du @ geometry.dm_inv
+    eps = 0.5 * (H + np.swapaxes(H, 1, 2))
+    tr = eps[:, 0, 0] + eps[:, 1, 1]
+    sigma = 2.0 * mu * eps
+    sigma[:, 0, 0] += lam * tr
+    sigma[:, 1, 1] += lam * tr
+    f = np.einsum("eab,ecb->eca", sigma, geometry.corner)  # f_c = σ g_c, [m, 3, 2]
+    flat = triangles.ravel()
+    n = len(u)
+    return -np.stack([np.bincount(flat, f[:, :, 0].ravel(), n),
+                      np.bincount(flat, f[:, :, 1].ravel(), n)], axis=1)
+
+
+def omega_max(geometry: DualGeometry, triangles: np.ndarray, lam: float, mu: float,
+              mass: np.ndarray, free: np.ndarray, iterations: int = 300, rtol: float = 1e-6,
+              seed: int = 0) -> float:
+    """Largest angular eigenfrequency ω_max [rad/s] of M⁻¹K restricted to the free vertices."""
+    rng = np.random.default_rng(seed)
+    s = np.where(free, 1.0 / np.sqrt(mass), 0.0)[:, None]  # M^{-½} on free vertices, 0 on fixed
+    y = rng.standard_normal((len(mass), 2)) * (s > 0)
+    y /= np.linalg.norm(y)
+    value = 0.0
+    for _ in range(iterations):
+        z = s * stiffness_apply(geometry, triangles, lam, mu, s * y)
+        new = float(np.vdot(y, z))  # Rayleigh quotient of the unit vector y
+        norm = np.linalg.norm(z)
+        if norm == 0.0:
+            return 0.0
+        y = z / norm
+        if abs(new - value) <= rtol * abs(new):
+            value = new
+            break
+        value = new
+    return float(np.sqrt(max(value, 0.0)))
+
+
+def element_bound(geometry: DualGeometry, lam: float, mu: float, density: float,
+                  chunk: int = 100_000) -> float:
+    """max_e ω_e [rad/s]: an upper bound of ω_max (Irons' element eigenvalue theorem),
+    computed ``chunk`` triangles at a time to bound memory."""
+    best = 0.0
+    for start in range(0, len(geometry.triangle_area), chunk):
+        part = slice(start, start + chunk)
+        g = DualGeometry(geometry.triangle_area[part], geometry.dual_area,
+                         geometry.dm_inv[part], geometry.corner[part])
+        m = len(g.triangle_area)
+        # Element stiffness from the linear map u_e (6) → forces (6), column by column.
+        K = np.zeros((m, 6, 6))
+        tri = np.arange(3 * m).reshape(m, 3)
+        for col in range(6):
+            u = np.zeros((3 * m, 2))
+            u[tri[:, col // 2], col % 2] = 1.0
+            K[:, :, col] = stiffness_apply(g, tri, lam, mu, u)[tri].reshape(m, 6)
+        lumped = density * g.triangle_area / 3.0
+        eig = np.linalg.eigvalsh(0.5 * (K + np.swapaxes(K, 1, 2)))[:, -1] / lumped
+        best = max(best, float(eig.max()))
+    return float(np.sqrt(best))
+
+
+def mesh_omega_max(mesh, material, fixed: np.ndarray) -> float:
+    """ω_max [rad/s] of one mesh (``TriMesh``) of ``material`` with ``fixed`` vertices [n] bool,
+    at rest: power iteration up to ``POWER_ITERATION_MAX_TRIANGLES`` triangles, the element bound
+    (conservative) beyond. float64 numpy, no Warp."""
+    from .geometry import dual_geometry
+
+    geometry = dual_geometry(mesh)
+    lam, mu = material.lame()
+    mass = material.density * geometry.dual_area
+    if mesh.triangle_count <= POWER_ITERATION_MAX_TRIANGLES:
+        return omega_max(geometry, mesh.triangles, lam, mu, mass, ~np.asarray(fixed))
+    return element_bound(geometry, lam, mu, material.density)
+
+
+POWER_ITERATION_MAX_TRIANGLES = 20_000  # beyond: the element bound (about 10% conservative)
+
+
+def critical_dt(omega: float, method: str = "symplectic_euler") -> float:
+    """Largest stable Δt [s] of an explicit method for the undamped oscillator ω = ω_max."""
+    factor = {"symplectic_euler": 2.0, "verlet": 2.0, "rk4": 2.0 * np.sqrt(2.0)}[method]
+    return factor / omega if omega > 0 else float("inf")

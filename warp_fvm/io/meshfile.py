@@ -1,0 +1,85 @@
+"""Triangle meshes from files of other tools, through meshio (imported only when used).
+
+Any format meshio reads (gmsh .msh, .vtk/.vtu, .obj, ...) with linear triangles. Points must lie
+in a plane z = const. Named boundary sides come from line elements: gmsh physical groups (by
+name) and meshio cell sets. Vertices used by no triangle (gmsh geometry points) are dropped; a
+mesh whose triangles are all clockwise (normal along −z) is flipped.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import logging
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import SceneError
+from ..core.mesh import TriMesh, build_mesh, signed_areas
+
+log = logging.getLogger("warp_fvm")
+
+
+def _line_sides(mesh) -> dict[str, np.ndarray]:
+    """name → edges [k, 2] from gmsh physical groups and cell sets of line elements."""
+    sides: dict[str, list] = {}
+    names = {int(tag): name for name, (tag, dim) in
+             ((n, tuple(v)[:2]) for n, v in mesh.field_data.items()) if int(dim) == 1}
+    physical = mesh.cell_data.get("gmsh:physical")
+    for b, block in enumerate(mesh.cells):
+        if block.type != "line":
+            continue
+        if physical is not None and names:
+            for tag, name in names.items():
+                sides.setdefault(name, []).append(block.data[physical[b] == tag])
+    for name, per_block in mesh.cell_sets.items():
+        for b, idx in enumerate(per_block):
+            if b < len(mesh.cells) and mesh.cells[b].type == "line" and len(idx):
+                sides.setdefault(name, []).append(mesh.cells[b].data[np.asarray(idx)])
+    return {n: np.concatenate(e) for n, e in sides.items() if sum(len(x) for x in e)}
+
+
+def read_mesh_file(path: Path, source: str, key: str = "mesh.path") -> TriMesh:
+    try:
+        import meshio
+    except ImportError:
+        raise SceneError("reading mesh files needs meshio (pip install meshio)", source,
+                         key) from None
+    if not path.exists():
+        raise SceneError("no such mesh file", source, key, str(path))
+    chatter = io.StringIO()  # meshio prints warnings (and may sys.exit) on bad files
+    try:
+        with contextlib.redirect_stdout(chatter), contextlib.redirect_stderr(chatter):
+            mesh = meshio.read(path)
+    except (Exception, SystemExit) as exc:  # meshio raises many types for unreadable files
+        said = chatter.getvalue() if isinstance(exc, SystemExit) else str(exc)
+        text = said.strip().removeprefix("Error:").strip() or type(exc).__name__
+        text = " ".join(text.split())[:200]
+        raise SceneError(f"cannot read mesh file: {text}", source, key, str(path)) from None
+    for line in chatter.getvalue().splitlines():
+        if line.strip():
+            log.info("%s: %s: meshio: %s", source, key, line.strip())
+    blocks = [c.data for c in mesh.cells if c.type == "triangle"]
+    if not blocks:
+        kinds = sorted({c.type for c in mesh.cells}) or ["none"]
+        raise SceneError(f"not a triangle mesh (cells: {', '.join(kinds)})", source, key,
+                         str(path))
+    points = np.asarray(mesh.points, dtype=np.float64)
+    if points.shape[1] > 2 and np.ptp(points[:, 2]) > 1e-9 * max(np.ptp(points[:, :2]), 1.0):
+        raise SceneError("points are not in a plane z = const", source, key, str(path))
+    triangles = np.concatenate(blocks).astype(np.int64)
+    sides = _line_sides(mesh)
+    used = np.unique(triangles)
+    if len(used) < len(points):
+        log.info("%s: %s: dropping %d vertices used by no triangle", source, key,
+                 len(points) - len(used))
+        remap = np.full(len(points), -1)
+        remap[used] = np.arange(len(used))
+        points, triangles = points[used], remap[triangles]
+        sides = {n: remap[e] for n, e in sides.items() if (remap[e] >= 0).all()}
+    X = points[:, :2]
+    area = signed_areas(X, triangles)
+    if (area < 0).all():
+        triangles = triangles[:, [0, 2, 1]]
+    return build_mesh(X, triangles, None, source, key, side_edges=sides)

@@ -1,0 +1,97 @@
+"""Read back a finished (or interrupted) run folder: its scene, model and USD frames.
+
+The scene is rebuilt from ``DIR/run.json`` (as run, after ``--set`` overrides); positions and
+velocities come from the time samples of ``DIR/<name>.usd``. Frame k is the k-th time sample of the
+points, which is row k of series.csv (step k × output_every) unless frames were skipped because
+the state was not finite.
+"""
+
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+
+import numpy as np
+
+from . import checkpoint as ckpt
+from ..errors import SceneError
+from .scene import Scene, parse_scene
+
+
+class RunFolder:
+    """A run folder written by ``warp-fvm run``. Raises ``SceneError`` naming what is missing."""
+
+    def __init__(self, path: str | Path):
+        from pxr import Usd, UsdGeom
+
+        self.path = Path(path)
+        if not self.path.is_dir():
+            raise SceneError("no such run folder", str(self.path))
+        info = ckpt.read_run_info(self.path)
+        self.scene: Scene = parse_scene(info["scene"],
+                                        info.get("source", str(self.path / ckpt.RUN_FILE)))
+        self.options: dict = info.get("options", {})
+        usd = self.path / f"{self.scene.name}.usd"
+        if not usd.exists():
+            raise SceneError("no USD stage to read frames from (was the run made with --no-usd?)",
+                             str(usd))
+        self.stage = Usd.Stage.Open(str(usd))
+        prim = self.stage.GetDefaultPrim().GetChildren()[0]
+        mesh = UsdGeom.Mesh(prim)
+        self._points, self._velocities = mesh.GetPointsAttr(), mesh.GetVelocitiesAttr()
+        self.time_codes: list[float] = list(self._points.GetTimeSamples())
+        self.fps = self.stage.GetTimeCodesPerSecond()
+        if not self.time_codes:
+            raise SceneError("the USD stage holds no frames", str(usd))
+
+    @functools.cached_property
+    def dt(self) -> float:
+        """The run's time step [s] (``dt = "auto"`` resolved as in the run)."""
+        from .scene_build import resolve
+
+        return resolve(self.scene).time.dt
+
+    @property
+    def frame_count(self) -> int:
+        return len(self.time_codes)
+
+    @functools.cached_property
+    def model(self):
+        """The run's ``Model`` on the CPU (rest geometry, material, loads)."""
+        from .scene_build import build_model
+
+        return build_model(self.scene, "cpu")
+
+    def check_frame(self, frame: int, key: str = "--frames") -> int:
+        if not 0 <= frame < self.frame_count:
+            raise SceneError(f"frame out of range: the run has {self.frame_count} frames "
+                             f"(0 to {self.frame_count - 1})", key, None, frame)
+        return frame
+
+    def time(self, frame: int) -> float:
+        """Simulated time of a frame [s]."""
+        return self.time_codes[self.check_frame(frame)] / self.fps
+
+    def step(self, frame: int) -> int:
+        return int(round(self.time(frame) / self.dt))
+
+    def frame_of_step(self, step: int, key: str = "--steps") -> int:
+        """The frame written at ``step``; ``SceneError`` if none was."""
+        steps = [int(round(tc / self.fps / self.dt)) for tc in self.time_codes]
+        if step not in steps:
+            raise SceneError(f"no frame was written at this step (every "
+                             f"{self.scene.time.output_every} steps, up to {steps[-1]})",
+                             key, None, step)
+        return steps.index(step)
+
+    def _vertices(self, attr, frame: int) -> np.ndarray:
+        values = np.array(attr.Get(self.time_codes[self.check_frame(frame)]), dtype=np.float64)
+        return values[: self.scene.mesh.vertex_count, :2]  # a slab's bottom layer is the mesh
+
+    def positions(self, frame: int) -> np.ndarray:
+        """Positions x [m] at a frame, shape [vertex_count, 2] (from float32 samples)."""
+        return self._vertices(self._points, frame)
+
+    def velocities(self, frame: int) -> np.ndarray:
+        """Velocities v [m/s] at a frame, shape [vertex_count, 2]."""
+        return self._vertices(self._velocities, frame)

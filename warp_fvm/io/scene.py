@@ -1,0 +1,289 @@
+"""Scene files: TOML → a validated, immutable ``Scene``.
+
+A section that is absent switches its physics off: no ``[gravity]`` means no gravity, no
+``[[fixed]]`` a free body, no ``[[traction]]`` no loads. Unknown keys are errors. See README.md
+for the schema.
+"""
+
+from __future__ import annotations
+
+import copy
+import re
+import tomllib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from ..core import mesh as meshlib
+from ..core.builder import TractionLoad
+from ..core.materials import MODELS, PLANES, Material, material_class
+from ..core.precision import PRECISIONS
+from ..errors import SceneError
+from ..solvers import EXPLICIT_METHODS, METHODS
+from .schema import Table, apply_override
+
+SHAPES = ("rectangle", "triangles")
+BUILTIN_DIR = Path(__file__).resolve().parent.parent / "scenes"
+DEFAULT_SCENE = "cantilever_gravity"
+MAX_STEPS = 1e12
+MAX_CELLS = 20_000_000  # rectangle cells (40M triangles: about 2.5 GB of device data)
+
+
+@dataclass(frozen=True)
+class Time:
+    dt: float | None  # step [s]; None until a "dt = auto" scene is resolved (scene_build.py)
+    duration: float  # simulated time [s]
+    output_every: int  # steps per output frame
+    until_static: bool = False  # stop once at rest (dynamic relaxation); duration is the limit
+    static_tolerance: float = 1e-5  # relative residual force and kinetic energy at rest
+
+    @property
+    def steps(self) -> int:
+        """Number of steps: duration / dt rounded to the nearest integer (at least 1)."""
+        if self.dt is None:
+            raise ValueError("time.dt = 'auto' is not resolved yet (scene_build.resolve)")
+        return max(1, int(round(self.duration / self.dt)))
+
+
+LINEAR_SOLVERS = ("cg", "gmres")
+
+
+@dataclass(frozen=True)
+class Integrator:
+    method: str = "symplectic_euler"  # time integrator
+    safety: float = 0.9  # time.dt = "auto": dt = safety × predicted critical step
+    energy_growth: float = 0.5  # failure when total − total(0) > this × max(kinetic + elastic)
+    tolerance: float = 1e-8  # implicit: relative Newton residual
+    max_newton: int = 25  # implicit: Newton iterations per step
+    linear_solver: str = "cg"  # implicit: "cg" (GMRES fallback) or "gmres"
+    max_linear: int = 1000  # implicit: Krylov iterations per Newton step
+
+    @property
+    def explicit(self) -> bool:
+        return self.method in EXPLICIT_METHODS
+
+
+Traction = TractionLoad  # side, value [Pa], start, stop [s] (core/builder.py)
+
+
+@dataclass(frozen=True)
+class Scene:
+    name: str
+    source: str  # file the scene came from (for messages)
+    precision: str
+    mesh: meshlib.TriMesh
+    origin: tuple[float, float]  # reference point of the initial stretch [m]
+    material: Material  # a core material object (StVK, Linear, ...) with its parameters
+    time: Time
+    gravity: tuple[float, float] | None  # acceleration [m/s²]; None: off
+    fixed: tuple[str, ...]  # side names whose vertices are fixed
+    tractions: tuple[Traction, ...]
+    stretch: tuple[float, float]  # initial x = origin + stretch (X − origin)
+    velocity: tuple[float, float]  # initial velocity [m/s]
+    probe: tuple[float, float]  # material point whose nearest vertex is tracked [m]
+    damping: float = 0.0  # mass-proportional damping c [1/s]; 0: off
+    integrator: Integrator = Integrator()
+    dt_auto: bool = False  # time.dt was "auto" (resolved from the critical step)
+    raw: dict = field(repr=False, compare=False, default_factory=dict)
+
+
+def _read_mesh(t: Table) -> tuple[meshlib.TriMesh, tuple[float, float]]:
+    if "path" in t.data:
+        from .meshfile import read_mesh_file
+
+        path = Path(t.string("path"))
+        if not path.is_absolute() and t.source and not t.source.startswith("<"):
+            path = Path(t.source).parent / path
+        t.finish()
+        mesh = read_mesh_file(path, t.source, t.key("path"))
+        return mesh, tuple(float(c) for c in mesh.vertices.min(axis=0))
+    shape = t.choice("shape", SHAPES, "rectangle")
+    if shape == "rectangle":
+        length = t.number("length", gt=0)
+        height = t.number("height", gt=0)
+        origin = t.numbers("origin", 2, [0.0, 0.0])
+        cells = t.numbers("cells", 2, integer=True, ge=1)
+        if cells[0] * cells[1] > MAX_CELLS:
+            raise t.error("cells", f"at most {MAX_CELLS:,} cells", list(cells))
+        diagonal = t.choice("diagonal", meshlib.DIAGONALS, "right")
+        t.finish()
+        try:
+            return meshlib.rectangle(length, height, cells=cells, origin=origin, diagonal=diagonal), origin
+        except SceneError as exc:
+            raise SceneError(str(exc), t.source, None) from None
+    vertices = t.raw("vertices")
+    triangles = t.raw("triangles")
+    sides = t.table("sides") or Table({}, t.key("sides"), t.source)
+    sets = {}
+    for name in sides.data:
+        v = sides.raw(name)
+        if not isinstance(v, list) or not all(isinstance(i, int) and not isinstance(i, bool)
+                                              for i in v):
+            raise sides.error(name, "must be a list of vertex indices", v)
+        sets[name] = v
+    t.finish()
+    mesh = meshlib.build_mesh(vertices, triangles, None, t.source, t.path)
+    for name, v in sets.items():
+        if name == "boundary":
+            raise sides.error(name, "'boundary' is reserved for all boundary edges", v)
+        if any(i < 0 or i >= mesh.vertex_count for i in v):
+            raise sides.error(name, f"indices must be in [0, {mesh.vertex_count - 1}]", v)
+    mesh = meshlib.build_mesh(mesh.vertices, mesh.triangles, sets, t.source, t.path)
+    return mesh, tuple(float(c) for c in mesh.vertices.min(axis=0))
+
+
+def _side(t: Table, mesh: meshlib.TriMesh) -> str:
+    name = t.string("side")
+    if name not in mesh.sides:
+        hint = f"; known sides: {', '.join(sorted(mesh.sides))}"
+        raise t.error("side", f"no such side{hint}", name)
+    if len(mesh.sides[name]) == 0:
+        raise t.error("side", "this set has no edge on the mesh boundary", name)
+    return name
+
+
+def parse_scene(data: dict, source: str = "<scene>", default_name: str = "scene") -> Scene:
+    """Validate a scene given as a dict (as parsed from TOML)."""
+    raw = copy.deepcopy(data)
+    root = Table(data, "", source)
+    name = root.string("name", default_name)
+    if not re.fullmatch(r"[A-Za-z0-9_.-]+", name):
+        raise root.error("name", "may hold only letters, digits, '_', '.' and '-'", name)
+    precision = root.choice("precision", tuple(PRECISIONS), "float32")
+    try:
+        mesh, origin = _read_mesh(root.table("mesh", required=True))
+    except ValueError as exc:
+        if isinstance(exc, SceneError):
+            raise
+        raise SceneError(str(exc), source, "mesh") from None
+
+    m = root.table("material", required=True)
+    material = material_class(m.choice("model", MODELS, "stvk"))(
+        young=m.number("young", gt=0),
+        poisson=m.number("poisson", gt=-1, lt=0.5),
+        density=m.number("density", gt=0),
+        plane=m.choice("plane", PLANES, "strain"),
+    )
+    m.finish()
+
+    i = root.table("integrator") or Table({}, "integrator", source)
+    integrator = Integrator(
+        method=i.choice("method", METHODS, "symplectic_euler"),
+        safety=i.number("safety", 0.9, gt=0, le=1),
+        energy_growth=i.number("energy_growth", 0.5, gt=0),
+        tolerance=i.number("tolerance", 1e-8, gt=0, lt=1),
+        max_newton=i.integer("max_newton", 25, ge=1),
+        linear_solver=i.choice("linear_solver", LINEAR_SOLVERS, "cg"),
+        max_linear=i.integer("max_linear", 1000, ge=1))
+    i.finish()
+
+    t = root.table("time", required=True)
+    dt_auto = t.raw("dt") == "auto"
+    if dt_auto:
+        if not integrator.explicit:
+            raise t.error("dt", f"'auto' picks an explicit step; give a number for "
+                          f"{integrator.method}", "auto")
+        t.data = dict(t.data, dt=1.0)  # placeholder: resolved with the model (scene_build.py)
+    time = Time(t.number("dt", gt=0), t.number("duration", gt=0),
+                t.integer("output_every", 10, ge=1), t.boolean("until_static", False),
+                t.number("static_tolerance", 1e-5, gt=0, lt=1))
+    t.finish()
+    if dt_auto:
+        time = replace(time, dt=None)
+    else:
+        check_steps(time, source)
+
+    damping = 0.0
+    d = root.table("damping")
+    if d is not None:
+        damping = d.number("mass", ge=0)
+        d.finish()
+    if time.until_static and damping == 0.0:
+        raise t.error("until_static", "needs a [damping] section: an undamped body never "
+                      "comes to rest", True)
+
+    gravity = None
+    g = root.table("gravity")
+    if g is not None:
+        gravity = g.numbers("acceleration", 2)
+        g.finish()
+
+    fixed = []
+    for f in root.tables("fixed"):
+        fixed.append(_side(f, mesh))
+        f.finish()
+
+    tractions = []
+    for tr in root.tables("traction"):
+        side = _side(tr, mesh)
+        value = tr.numbers("value", 2)
+        start = tr.number("start", 0.0, ge=0)
+        stop = tr.number("stop", float("inf"), gt=start) if "stop" in tr.data else float("inf")
+        tr.used.add("stop")
+        tr.finish()
+        tractions.append(Traction(side, value, start, stop))
+
+    init = root.table("initial") or Table({}, "initial", source)
+    stretch = init.numbers("stretch", 2, [1.0, 1.0], gt=0)
+    velocity = init.numbers("velocity", 2, [0.0, 0.0])
+    origin = init.numbers("origin", 2, list(origin))
+    init.finish()
+
+    lo, hi = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
+    probe = (float(hi[0]), float(0.5 * (lo[1] + hi[1])))  # default: middle of the far end
+    p = root.table("probe")
+    if p is not None:
+        probe = p.numbers("point", 2)
+        p.finish()
+    root.finish()
+    return Scene(name, source, precision, mesh, origin, material, time, gravity, tuple(fixed),
+                 tuple(tractions), stretch, velocity, probe, damping, integrator, dt_auto, raw)
+
+
+def check_steps(time: Time, source: str) -> None:
+    """SceneError unless ``time.duration`` holds between one and ``MAX_STEPS`` steps of dt."""
+    if time.duration < time.dt:
+        raise SceneError(f"is shorter than one step (dt = {time.dt})", source, "time.duration",
+                         time.duration)
+    if time.duration / time.dt > MAX_STEPS:
+        raise SceneError(f"needs more than {MAX_STEPS:.0e} steps of dt = {time.dt}", source,
+                         "time.duration", time.duration)
+
+
+def resolve_scene_path(spec: str | Path) -> Path:
+    """A scene file path, or the name of a built-in scene (``cantilever_gravity``)."""
+    path = Path(spec)
+    if path.exists() or path.suffix:
+        return path
+    builtin = BUILTIN_DIR / f"{spec}.toml"
+    return builtin if builtin.exists() else path
+
+
+def builtin_scenes() -> list[str]:
+    return sorted(p.stem for p in BUILTIN_DIR.glob("*.toml"))
+
+
+def load_scene(path: str | Path, overrides=()) -> Scene:
+    """Read, override (``KEY=VALUE`` strings) and validate a scene file."""
+    path = resolve_scene_path(path)
+    source = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise SceneError(f"no such scene file (built-in scenes: {', '.join(builtin_scenes())})",
+                         source) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SceneError(f"cannot read scene file: {exc}", source) from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"invalid TOML: {exc}", source) from None
+    for assignment in overrides:
+        apply_override(data, assignment)
+    return parse_scene(data, source, default_name=path.stem)
+
+
+def material_points_nearest(mesh: meshlib.TriMesh, point) -> int:
+    """Index of the vertex nearest ``point`` in material coordinates."""
+    return int(np.argmin(np.sum((mesh.vertices - np.asarray(point)) ** 2, axis=1)))

@@ -1,0 +1,79 @@
+"""From a ``Scene`` (a parsed scene file) to the core objects: builder, model and solver.
+
+The scene loader is one client of ``ModelBuilder``: mesh and material as parsed, the
+``[[fixed]]`` sides, the ``[[traction]]`` loads, ``[damping]``, ``[gravity]`` and the initial
+condition x(0) = origin + stretch ⊙ (X − origin), v(0) = velocity (fixed vertices at rest at
+X). ``resolve`` turns ``time.dt = "auto"`` into ``integrator.safety`` × the predicted critical
+step of the scene's explicit method.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from ..core import stability
+from ..core.builder import ModelBuilder
+from ..errors import SceneError
+from ..solvers import NewtonOptions, make_solver
+from .scene import Scene, check_steps
+
+
+def builder_from_scene(scene: Scene) -> ModelBuilder:
+    """A ``ModelBuilder`` holding the scene's body, loads and initial condition."""
+    builder = ModelBuilder(scene.mesh, scene.material, precision=scene.precision,
+                           gravity=scene.gravity, damping=scene.damping)
+    for side in scene.fixed:
+        builder.fix(side)
+    for tr in scene.tractions:
+        builder.add_traction(tr.side, tr.value, start=tr.start, stop=tr.stop)
+    o = np.asarray(scene.origin)
+    builder.set_initial(positions=o + np.asarray(scene.stretch) * (scene.mesh.vertices - o),
+                        velocities=np.asarray(scene.velocity, dtype=np.float64))
+    return builder
+
+
+def fixed_mask(scene: Scene) -> np.ndarray:
+    """[vertex_count] bool: the vertices of the scene's fixed sides."""
+    mask = np.zeros(scene.mesh.vertex_count, dtype=bool)
+    for side in scene.fixed:
+        mask[scene.mesh.side_vertices(side)] = True
+    return mask
+
+
+def scene_omega_max(scene: Scene) -> float:
+    """ω_max [rad/s] of the scene's body at rest (float64 numpy, no device)."""
+    return stability.mesh_omega_max(scene.mesh, scene.material, fixed_mask(scene))
+
+
+def resolve(scene: Scene) -> Scene:
+    """The scene with ``time.dt = "auto"`` replaced by safety × the predicted critical step
+    (unchanged if dt was given); SceneError if the duration then holds no whole step."""
+    if scene.time.dt is not None:
+        return scene
+    omega = scene_omega_max(scene)
+    dt = scene.integrator.safety * stability.critical_dt(omega, scene.integrator.method)
+    if not np.isfinite(dt):
+        raise SceneError("'auto' needs a free vertex to set the step (every vertex is fixed)",
+                         scene.source, "time.dt", "auto")
+    time = replace(scene.time, dt=dt)
+    check_steps(time, scene.source)
+    return replace(scene, time=time)
+
+
+def build_model(scene: Scene, device=None, *, deterministic: bool = False):
+    """The scene's ``Model`` on ``device``."""
+    return builder_from_scene(scene).finalize(device, deterministic=deterministic)
+
+
+def newton_options(scene: Scene) -> NewtonOptions:
+    i = scene.integrator
+    return NewtonOptions(tolerance=i.tolerance, max_newton=i.max_newton,
+                         linear_solver=i.linear_solver, max_linear=i.max_linear)
+
+
+def scene_solver(model, scene: Scene, assembly: str = "atomic"):
+    """The solver of the scene's ``integrator.method`` for ``model``."""
+    return make_solver(model, scene.integrator.method, assembly=assembly,
+                       newton=newton_options(scene))

@@ -1,0 +1,44 @@
+"""``series.csv``: one row of diagnostics per output frame, written as it is produced.
+
+Rows go to ``series.csv.partial`` and are flushed at once; ``close()`` renames the file to its
+final name, so the final file appears atomically and holds every completed frame.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from ..core.diagnostics import SERIES_COLUMNS, Frame
+
+HEADER = ",".join(SERIES_COLUMNS)
+
+
+def format_row(frame: Frame) -> str:
+    return ",".join(repr(v) if isinstance(v, float) else str(v) for v in frame.row())
+
+
+class SeriesWriter:
+    """Write ``path`` row by row. ``keep_until_step``: continue an earlier file (resume),
+    keeping its rows up to that step."""
+
+    def __init__(self, path: str | Path, keep_until_step: int | None = None):
+        self.path = Path(path)
+        self.partial = self.path.with_name(self.path.name + ".partial")
+        kept = []
+        if keep_until_step is not None:
+            source = self.partial if self.partial.exists() else self.path
+            lines = source.read_text(encoding="utf-8").splitlines()[1:] if source.exists() else []
+            kept = [ln for ln in lines if ln and int(ln.split(",", 1)[0]) <= keep_until_step]
+        with open(self.partial, "w", encoding="utf-8", newline="\n") as f:
+            f.write("\n".join([HEADER] + kept) + "\n")
+        self._file = open(self.partial, "a", encoding="utf-8", newline="\n")
+
+    def write(self, frame: Frame) -> None:
+        self._file.write(format_row(frame) + "\n")
+        self._file.flush()
+
+    def close(self) -> None:
+        if not self._file.closed:
+            self._file.close()
+            os.replace(self.partial, self.path)

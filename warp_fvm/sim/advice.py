@@ -1,0 +1,30 @@
+"""Warnings that help: setups that run but are probably not what the user meant."""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+log = logging.getLogger("warp_fvm")
+
+
+def scene_warnings(scene, dt_critical: float) -> list[str]:
+    """Messages for a free body under gravity, an explicit dt above the critical step, and a
+    probe point far from every vertex."""
+    from ..core.probes import nearest_vertex
+
+    out, src = [], scene.source
+    if not scene.fixed and scene.gravity is not None and any(scene.gravity):
+        out.append(f"{src}: [gravity] with no [[fixed]] side: the free body just falls")
+    if scene.integrator.explicit and scene.time.dt > dt_critical:
+        out.append(f"{src}: time.dt = {scene.time.dt:g} exceeds the predicted critical step "
+                   f"{dt_critical:.4g} s of {scene.integrator.method}: expect it to blow up")
+    X, T = scene.mesh.vertices, scene.mesh.triangles
+    edge = np.linalg.norm(X[T[:, 1]] - X[T[:, 0]], axis=1).max()
+    probe = nearest_vertex(scene.mesh, scene.probe)
+    gap = float(np.linalg.norm(X[probe] - np.asarray(scene.probe)))
+    if gap > edge:
+        out.append(f"{src}: probe.point = {list(scene.probe)} is {gap:.3g} m from the nearest "
+                   f"vertex {probe} (longer than any edge): is it outside the body?")
+    return out

@@ -1,0 +1,174 @@
+"""Recorders: what a run does with each output frame (``loop.run_loop`` calls them).
+
+``record(sim, frames)`` gets the simulation at an output frame and its frames (one per variant);
+recorders with ``after_checks`` are called only once the frame passed the failure checks (a
+checkpoint never saves a failed state). ``flush()`` is called every few seconds of wall time,
+``interrupted(sim, frames)`` when the run is stopped, ``close()`` at the end. Each recorder
+serves one variant (``variant``) of a stacked simulation.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..io import checkpoint as ckpt
+from ..io.series import SeriesWriter
+
+
+class Recorder:
+    """Base: does nothing. ``files`` lists what it writes."""
+
+    after_checks = False
+
+    def __init__(self):
+        self.files: list[Path] = []
+
+    def record(self, sim, frames) -> None:
+        pass
+
+    def flush(self) -> None:
+        pass
+
+    def interrupted(self, sim, frames) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+class SeriesRecorder(Recorder):
+    """``series.csv``: one row per frame of ``variant`` (``io/series.py``)."""
+
+    def __init__(self, path: Path, variant: int = 0, resume_step: int | None = None):
+        super().__init__()
+        self.variant = variant
+        self.writer = SeriesWriter(path, resume_step)
+        self.files.append(self.writer.path)
+
+    def record(self, sim, frames) -> None:
+        self.writer.write(frames[self.variant])
+
+    def close(self) -> None:
+        self.writer.close()
+
+
+class _MeshRecorder(Recorder):
+    """Shared by the USD and VTU recorders: positions, velocities and fields of a variant,
+    skipped when the state is not finite."""
+
+    def __init__(self, variant: int):
+        super().__init__()
+        self.variant = variant
+
+    def data(self, sim):
+        x, v = sim.positions(self.variant), sim.velocities(self.variant)
+        if not (np.isfinite(x).all() and np.isfinite(v).all()):
+            return None
+        return x, v, sim.energy_densities(self.variant)
+
+
+class UsdRecorder(_MeshRecorder):
+    """The animated USD stage (``io/usd.py``); ``resume_time`` [s] continues an existing one."""
+
+    def __init__(self, path: Path, name: str, triangles: np.ndarray, fps: float, *,
+                 thickness: float = 0.0, color: str | None = None, variant: int = 0,
+                 resume_time: float | None = None):
+        from ..io.usd import UsdWriter
+
+        super().__init__(variant)
+        self.color = color
+        if resume_time is not None and path.exists():
+            self.writer = UsdWriter.reopen(path, resume_time)
+        else:
+            self.writer = UsdWriter(path, name, triangles, fps, thickness, color)
+        self.files.append(path)
+
+    def record(self, sim, frames) -> None:
+        data = self.data(sim)
+        if data is None:
+            return
+        x, v, energy = data
+        extra = None
+        if self.color not in (None, "energy"):
+            extra = sim.fields(self.variant)[self.color]
+        self.writer.add_frame(frames[self.variant].time, x, v, energy, extra)
+
+    def flush(self) -> None:
+        self.writer.save()
+
+    def close(self) -> None:
+        self.writer.close()
+
+
+class VtkRecorder(_MeshRecorder):
+    """The ParaView series (``io/vtk.py``); ``resume_time`` [s] continues an existing one."""
+
+    def __init__(self, out_dir: Path, name: str, rest: np.ndarray, triangles: np.ndarray, *,
+                 variant: int = 0, resume_time: float | None = None):
+        from ..io.vtk import VtkWriter
+
+        super().__init__(variant)
+        self.writer = VtkWriter(out_dir, name, rest, triangles, resume_time)
+        self.files.append(self.writer.path)
+
+    def record(self, sim, frames) -> None:
+        data = self.data(sim)
+        if data is None:
+            return
+        x, v, energy = data
+        f = sim.fields(self.variant)
+        self.writer.add_frame(frames[self.variant].time, x, v, energy, f.cauchy, f.von_mises,
+                              f.det_f)
+
+    def flush(self) -> None:
+        self.writer.save()
+
+    def close(self) -> None:
+        self.writer.close()
+
+
+class CheckpointRecorder(Recorder):
+    """``checkpoint.npz`` every ``every`` output frames (and when interrupted at a frame)."""
+
+    after_checks = True
+
+    def __init__(self, out_dir: Path, every: int, output_every: int):
+        super().__init__()
+        self.out_dir, self.every, self.output_every = out_dir, every, output_every
+
+    def record(self, sim, frames) -> None:
+        if (frames[0].step // self.output_every) % self.every == 0:
+            ckpt.save_checkpoint(self.out_dir, sim)
+
+    def interrupted(self, sim, frames) -> None:
+        if frames and frames[0].step == sim.step_count:  # the state matches the files
+            ckpt.save_checkpoint(self.out_dir, sim)
+
+
+class CallbackRecorder(Recorder):
+    """Calls ``on_frame(step, total)`` at each frame (progress displays)."""
+
+    def __init__(self, on_frame, total: int):
+        super().__init__()
+        self.on_frame, self.total = on_frame, total
+
+    def record(self, sim, frames) -> None:
+        self.on_frame(sim.step_count, self.total)
+
+
+class EnergyPlotRecorder(Recorder):
+    """``energy.png`` from the closed ``series.csv`` (needs matplotlib; skipped with a warning
+    without it). Close it after the series recorder."""
+
+    def __init__(self, out_dir: Path, scene=None):
+        super().__init__()
+        self.out_dir, self.scene = out_dir, scene
+
+    def close(self) -> None:
+        from ..io.plots import write_energy_plot
+
+        path = write_energy_plot(self.out_dir, self.scene)
+        if path is not None:
+            self.files.append(path)

@@ -1,0 +1,276 @@
+"""``Simulation``: a model, its solver, two states, graph replay, per-frame diagnostics, checks.
+
+Diagnostics at a frame (``core/diagnostics.py``), with x0 the positions at t = 0:
+
+    kinetic        K = ½ Σ_i M_i |v_i|²
+    elastic        U = Σ_e Ψ(F^e) A_e
+    gravity        G = −Σ_i M_i g · (x_i − x0_i)           (potential relative to the start)
+    external_work  W = Σ_steps Δt Σ_i f_ext,i · v_i^{n+1}  (tractions and control forces)
+    total          K + U + G − W                            (conserved by the exact dynamics)
+    min_det_f      min_e det F^e [-]
+    probe_ux/uy    displacement of the probe point [m]
+
+The steps between two output frames are captured once in a graph (CUDA graphs; Warp's CPU graphs
+on the CPU, which remove the per-launch Python overhead) and replayed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+from ..core.diagnostics import Frame, Reductions
+from ..core.fields import Fields, eval_fields
+from ..core.probes import probe_at
+from .checks import FailureDetector
+
+
+class Simulation:
+    """Run a model with a solver; ``Simulation(scene, device)`` builds both from a scene.
+
+    use_graph: capture the steps of one output frame in a graph and replay it (default: on for
+        explicit solvers). deterministic: Warp's run-to-run deterministic atomics (CUDA).
+    assembly: ``atomic`` or ``gather`` (``solvers.make_solver``).
+    """
+
+    def __init__(self, scene, device=None, *, use_graph: bool | None = None,
+                 deterministic: bool = False, assembly: str = "atomic"):
+        from ..io.scene_build import build_model, resolve, scene_solver
+
+        scene = resolve(scene)
+        model = build_model(scene, device, deterministic=deterministic)
+        self._setup(model, scene_solver(model, scene, assembly), scene.time.dt,
+                    [probe_at(scene.mesh, scene.probe)], scene.integrator.energy_growth,
+                    use_graph)
+        self.scene, self.name = scene, scene.name
+        self.assembly = assembly
+        self.output_every = scene.time.output_every
+
+    @classmethod
+    def from_model(cls, model, solver, *, dt: float, output_every: int = 10, probes=None,
+                   energy_growth: float = 0.5, use_graph: bool | None = None, scene=None,
+                   name: str = "model") -> "Simulation":
+        """A simulation of an already built ``model`` and ``solver`` with step ``dt`` [s] and
+        ``output_every`` steps per output frame.
+
+        probes: one ``Probe`` per variant (global vertex indices); default the middle of each
+        variant's right end. scene: the scene it came from, if any (kept as ``.scene``)."""
+        self = cls.__new__(cls)
+        if probes is None:
+            probes = []
+            for i, mesh in enumerate(model.meshes):
+                lo, hi = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
+                probes.append(probe_at(mesh, (hi[0], 0.5 * (lo[1] + hi[1]))).offset(
+                    int(model.vertex_offsets[i])))
+        self._setup(model, solver, dt, probes, energy_growth, use_graph)
+        self.scene, self.assembly, self.name = scene, "atomic", name
+        self.output_every = int(output_every)
+        return self
+
+    def _setup(self, model, solver, dt, probes, energy_growth, use_graph) -> None:
+        self.model, self.solver, self.device = model, solver, model.device
+        self.dt = float(dt)
+        self.probes = list(probes)
+        self.state = model.state()
+        self._spare = None if solver.in_place else model.state()
+        for s in (self.state, self._spare):
+            if s is not None:
+                solver.init_state(s)
+        self.x0 = wp.clone(self.state.x)
+        self.control = None  # a ``Control`` applied in every step, when a script sets one
+        self.step_count = 0
+        self.use_graph = solver.explicit if use_graph is None else (use_graph and solver.explicit)
+        self.detectors = [FailureDetector(energy_growth, model.law.survives_inversion)
+                          for _ in range(model.variant_count)]
+        self._reductions = Reductions(model)
+        self._graphs: dict[int, wp.Graph] = {}
+        self._host: dict = {}
+
+    # -- stepping ------------------------------------------------------------------------------
+    @property
+    def integrator(self):
+        """The solver (older name)."""
+        return self.solver
+
+    @property
+    def time(self) -> float:
+        return self.step_count * self.dt
+
+    @property
+    def total_steps(self) -> int:
+        """Steps of the scene's duration."""
+        return self.scene.time.steps
+
+    def _launch_steps(self, n: int) -> None:
+        """n steps that end in ``self.state`` (two states swap; an odd count copies back)."""
+        if self._spare is None:
+            for _ in range(n):
+                self.solver.step(self.state, self.state, self.dt, self.control)
+            return
+        a, b = self.state, self._spare
+        for _ in range(n):
+            self.solver.step(a, b, self.dt, self.control)
+            a, b = b, a
+        if a is not self.state:
+            k = self.model.k
+            wp.launch(k.copy_state, self.model.vertex_count,
+                      inputs=[a.arrays(k), self.state.arrays(k)], device=self.device)
+
+    def step(self, n: int = 1) -> None:
+        """Advance n steps (replaying a captured graph of n steps when graphs are on)."""
+        if n <= 0:
+            return
+        if self.use_graph:
+            graph = self._graphs.get(n)
+            if graph is None:
+                with wp.ScopedCapture(device=self.device) as capture:
+                    self._launch_steps(n)
+                graph = self._graphs[n] = capture.graph
+            wp.capture_launch(graph)
+        else:
+            self._launch_steps(n)
+        self.step_count += n
+        self._host.clear()
+
+    def set_control(self, control) -> None:
+        """Apply ``control`` (a ``Control``, or None) in every step from now on."""
+        self.control = control
+        self._graphs.clear()
+
+    def restart(self) -> None:
+        """Forget captured graphs and host copies after the state was replaced."""
+        self._graphs.clear()
+        self._host.clear()
+
+    # -- reading state -------------------------------------------------------------------------
+    @property
+    def explicit_method(self) -> str:
+        """The solver's method if explicit, else symplectic Euler (the limit quoted)."""
+        return self.solver.name if self.solver.explicit else "symplectic_euler"
+
+    def critical_dt(self) -> float:
+        """Predicted largest stable step [s] of ``explicit_method``."""
+        return self.model.critical_dt(self.explicit_method)
+
+    def _cached(self, key, make):
+        if key not in self._host:
+            self._host[key] = make()
+        return self._host[key]
+
+    def _part(self, values: np.ndarray, variant: int | None, triangles: bool = False):
+        if variant is None:
+            return values
+        v, t = self.model.variant_slices(variant)
+        return values[t if triangles else v]
+
+    def positions(self, variant: int | None = None) -> np.ndarray:
+        """Positions x [m], float64, shape [vertex_count, 2] (of one variant if given)."""
+        return self._part(self._cached("x", lambda: self.state.x.numpy().astype(np.float64)),
+                          variant)
+
+    def velocities(self, variant: int | None = None) -> np.ndarray:
+        """Velocities v [m/s], float64, shape [vertex_count, 2] (of one variant if given)."""
+        return self._part(self._cached("v", lambda: self.state.v.numpy().astype(np.float64)),
+                          variant)
+
+    def energy_densities(self, variant: int | None = None) -> np.ndarray:
+        """Ψ per triangle at the last ``diagnostics()`` [J/m²], shape [triangle_count]."""
+        return self._part(self._cached("psi", lambda: self._reductions.energy_density.numpy()
+                                       .astype(np.float64)), variant, triangles=True)
+
+    def det_f(self, variant: int | None = None) -> np.ndarray:
+        """det F per triangle at the last ``diagnostics()``, shape [triangle_count]."""
+        return self._part(self._cached("det", lambda: self._reductions.det_f.numpy()),
+                          variant, triangles=True)
+
+    def fields(self, variant: int | None = None) -> Fields:
+        """Per-triangle fields of the current state with the model's law (``eval_fields``)."""
+        f = self._cached("fields", lambda: eval_fields(self.model, self.state))
+        return f if variant is None else f.part(self.model.variant_slices(variant)[1])
+
+    def frames(self) -> list[Frame]:
+        """Diagnostics of every variant at the current step (one ``Frame`` each)."""
+        m = self.model
+        r = self._reductions.run(self.state, self.x0)
+        self._host.pop("psi", None)
+        self._host.pop("det", None)
+        work = self.state.work.numpy()
+        if self.control is not None:
+            work = work + self.control.work.numpy()
+        if len(self.probes) == 1:  # copy only the probe's vertices
+            lo, hi = min(self.probes[0].vertices), max(self.probes[0].vertices) + 1
+            x = self.state.x[lo:hi].numpy()
+        else:
+            lo, x = 0, self.state.x.numpy()
+        frames = []
+        for i, p in enumerate(self.probes):
+            u = p.displacement(x, m.rest, base=lo)
+            kinetic, elastic, gravity = (float(r.kinetic[i]), float(r.elastic[i]),
+                                         float(r.gravity[i]))
+            w = float(work[i])
+            frames.append(Frame(self.step_count, self.time, kinetic, elastic, gravity, w,
+                                kinetic + elastic + gravity - w, float(r.min_det_f[i]),
+                                float(u[0]), float(u[1])))
+        return frames
+
+    def diagnostics(self) -> Frame:
+        """Diagnostics of the (first) variant at the current step."""
+        return self.frames()[0]
+
+    def check(self, frame: Frame, variant: int = 0) -> None:
+        """Raise ``SimulationFailure`` for a non-finite state, an inverted triangle or energy
+        growth of ``variant`` (``checks.FailureDetector``)."""
+        self.detectors[variant].check(frame, self, variant)
+
+    # -- static equilibrium --------------------------------------------------------------------
+    def elastic_forces(self) -> np.ndarray:
+        """Nodal elastic forces Σ_e P^e g_i^e of the current positions [N], float64 [n, 2]."""
+        return self.model.elastic_forces(self.state.x)
+
+    def residual(self) -> float:
+        """Out-of-balance force over the free vertices, ‖f_elastic + f_applied‖ / ‖f_applied‖
+        (relative to the elastic force when nothing is applied)."""
+        out_of_balance, scale = self._residual_norms()
+        return out_of_balance / scale
+
+    def _residual_norms(self) -> tuple[float, float]:
+        free = ~self.model.fixed_mask
+        elastic = self.elastic_forces()[free]
+        load = self.model.external_load(self.time)[free]
+        scale = np.linalg.norm(load) or np.linalg.norm(elastic) or 1.0
+        return float(np.linalg.norm(elastic + load)), float(scale)
+
+    def residual_floor(self) -> float:
+        """Round-off level of ‖f_elastic‖ [N] over the free vertices (``Model.force_noise``
+        at the current size of the coordinates)."""
+        extent = float(np.abs(self.positions()).max())
+        return 100.0 * self.model.force_noise(extent) * np.sqrt(
+            np.count_nonzero(~self.model.fixed_mask))
+
+    def at_rest(self, frame: Frame, tolerance: float) -> bool:
+        """Static: kinetic/elastic energy below ``tolerance`` and the out-of-balance force below
+        ``tolerance`` × the applied load, or below the round-off floor (``residual_floor``)."""
+        if frame.kinetic > tolerance * max(frame.elastic, np.finfo(float).tiny):
+            return False
+        out_of_balance, scale = self._residual_norms()
+        return out_of_balance <= max(tolerance * scale, self.residual_floor())
+
+    # -- checkpoints ---------------------------------------------------------------------------
+    def checkpoint_arrays(self) -> dict[str, np.ndarray]:
+        """Everything needed to continue this simulation exactly (``restore``)."""
+        data = {f"state_{k}": v for k, v in self.state.to_numpy().items()}
+        data.update(x0=self.x0.numpy(), step=np.int64(self.step_count),
+                    detectors=np.stack([d.state() for d in self.detectors]))
+        if self.control is not None:
+            data["control_work"] = self.control.work.numpy()
+        return data
+
+    def restore(self, data: dict[str, np.ndarray]) -> None:
+        """Continue from ``checkpoint_arrays`` of a simulation of the same model and solver."""
+        self.state.assign_numpy({k[len("state_"):]: v for k, v in data.items()
+                                 if k.startswith("state_")})
+        self.x0.assign(data["x0"])
+        self.step_count = int(data["step"])
+        for d, values in zip(self.detectors, data["detectors"]):
+            d.restore(values)
+        self.restart()

@@ -1,0 +1,48 @@
+"""Time integrators as ``Solver`` objects: ``Solver(model).step(state_in, state_out, dt)``.
+
+| solver | order | force evaluations / step | stable for |
+|---|---|---|---|
+| ``SymplecticEuler`` (default) | 1 | 1 | Δt ≤ 2/ω_max |
+| ``Verlet`` | 2 | 1 | Δt ≤ 2/ω_max |
+| ``RK4`` | 4 | 4 | Δt ≤ 2√2/ω_max |
+| ``ImplicitEuler`` | 1 | Newton | any Δt |
+| ``ImplicitMidpoint`` | 2 | Newton | any Δt for a linear material |
+| ``GatherSymplecticEuler`` | 1 | 1 (fused, deterministic) | Δt ≤ 2/ω_max |
+"""
+
+from __future__ import annotations
+
+from .base import Solver
+from .explicit import RK4, SymplecticEuler, Verlet
+from .gather import GatherSymplecticEuler
+from .implicit import ImplicitEuler, ImplicitMidpoint, NewtonOptions
+
+SOLVERS = {c.name: c for c in (SymplecticEuler, Verlet, RK4, ImplicitEuler, ImplicitMidpoint)}
+METHODS = tuple(SOLVERS)
+EXPLICIT_METHODS = tuple(name for name, c in SOLVERS.items() if c.explicit)
+ASSEMBLIES = ("atomic", "gather")
+
+
+def make_solver(model, method: str = "symplectic_euler", *, assembly: str = "atomic",
+                newton: NewtonOptions | None = None) -> Solver:
+    """The solver of ``method`` for ``model``.
+
+    assembly: ``atomic`` (per-triangle scatter with atomics) or ``gather`` (one fused,
+    deterministic kernel per step; symplectic Euler only). newton: options of the implicit
+    solvers.
+    """
+    if method not in SOLVERS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if assembly == "gather":
+        if method != "symplectic_euler":
+            raise ValueError(f"gather assembly is implemented for symplectic_euler, not {method}")
+        return GatherSymplecticEuler(model)
+    if assembly != "atomic":
+        raise ValueError(f"assembly must be one of {ASSEMBLIES}, got {assembly!r}")
+    cls = SOLVERS[method]
+    return cls(model) if cls.explicit else cls(model, newton)
+
+
+__all__ = ["ASSEMBLIES", "EXPLICIT_METHODS", "METHODS", "RK4", "SOLVERS",
+           "GatherSymplecticEuler", "ImplicitEuler", "ImplicitMidpoint", "NewtonOptions",
+           "Solver", "SymplecticEuler", "Verlet", "make_solver"]

@@ -1,0 +1,168 @@
+"""Kernels of the explicit time integrators (orchestrated in ``explicit.py``).
+
+With the nodal acceleration a_i(x, v, t) = (f_i(x) + f_ext,i(t) + f_c,i) / M_i + g − c v on free
+vertices (0 on fixed ones; f_c the ``Control`` force):
+
+symplectic Euler (seed §3.4; the damping −c M v taken implicitly, stable for any c):
+
+    v_{n+1} = (v_n + Δt ((f + f_ext + f_c)/M + g)) / (1 + c Δt),   x_{n+1} = x_n + Δt v_{n+1}
+
+velocity Verlet (kick–drift–kick; second order, symplectic for c = 0, a(x_n) kept in the state):
+
+    v_½ = v_n + ½ Δt a_n,   x_{n+1} = x_n + Δt v_½,   v_{n+1} = v_½ + ½ Δt a(x_{n+1}, v_½)
+
+classical RK4 on y = (x, v), y' = (v, a): stages at t, t + ½Δt, t + ½Δt, t + Δt,
+
+    y_{n+1} = y_n + Δt/6 (k1 + 2 k2 + 2 k3 + k4)   (fourth order, not symplectic).
+
+External work: symplectic Euler W += Δt f_ext,n · v_{n+1} (exact for a force constant over the
+step); Verlet the trapezoid rule W += ½ Δt (f_ext,n + f_ext,n+1) · v_½; RK4 integrates the power
+f_ext · v with its own weights. The control force's work goes to ``Control.work`` the same way.
+"""
+
+
+import functools
+from types import SimpleNamespace
+
+import warp as wp
+
+from ..core.kernels import make_kernels, module_options
+
+
+@functools.cache
+def make_explicit_kernels(precision, material, batched: bool = False,
+                          deterministic: bool = False) -> SimpleNamespace:
+    options = module_options(deterministic)
+    k = make_kernels(precision, material, batched, deterministic)
+    S, vec2 = k.S, k.vec2
+    Nodes, Loads, StateArrays, ControlArrays = k.Nodes, k.Loads, k.StateArrays, k.ControlArrays
+    half = S(0.5)
+
+    @wp.func
+    def applied(loads: Loads, control: ControlArrays, s: StateArrays, i: int):
+        """f + f_ext + f_c of vertex i (the elastic force cast to the state precision)."""
+        fe = vec2()
+        if loads.active != 0:
+            fe = s.f_ext[i]
+        force = vec2(s.f[i]) + fe
+        if control.active != 0:
+            force = force + control.force[i]
+        return force
+
+    @wp.func
+    def control_work(nodes: Nodes, control: ControlArrays, i: int, weight: S, v: vec2):
+        """Control.work += weight f_c · v."""
+        if control.active != 0:
+            fc = control.force[i]
+            if fc[0] != S(0.0) or fc[1] != S(0.0):
+                wp.atomic_add(control.work, k.node_slot(nodes, i), wp.float64(weight * wp.dot(fc, v)))
+
+    @wp.func
+    def begin(s_in: StateArrays, s_out: StateArrays, i: int):
+        """Thread 0: out.clock = in.clock + 1, out.work = in.work (before any work is added)."""
+        if i == 0:
+            s_out.clock[0] = s_in.clock[0] + 1
+            for q in range(s_in.work.shape[0]):
+                s_out.work[q] = s_in.work[q]
+
+    @wp.func
+    def acceleration(nodes: Nodes, i: int, force: vec2, v: vec2):
+        """a = f/M + g − c v on free vertices, 0 on fixed ones."""
+        w = nodes.inv_mass[i]
+        if w > S(0.0):
+            return w * force + nodes.gravity - nodes.damping * v
+        return vec2()
+
+    @wp.kernel(module="unique", module_options=options)
+    def symplectic_euler(nodes: Nodes, loads: Loads, control: ControlArrays, dt: S,
+                         s_in: StateArrays, s_out: StateArrays):
+        """v ← (v + Δt (F/M + g)) / (1 + c Δt), x ← x + Δt v; in.f ← 0 for the next step."""
+        i = wp.tid()
+        w = nodes.inv_mass[i]
+        gravity = vec2()
+        if w > S(0.0):
+            gravity = nodes.gravity
+        force = applied(loads, control, s_in, i)
+        v_new = (s_in.v[i] + dt * (w * force + gravity)) / (S(1.0) + dt * nodes.damping)
+        s_out.x[i] = s_in.x[i] + dt * v_new
+        s_out.v[i] = v_new
+        s_in.f[i] = k.vec2c()
+        control_work(nodes, control, i, dt, v_new)
+        begin(s_in, s_out, i)
+
+    @wp.kernel(module="unique", module_options=options)
+    def verlet_prime(nodes: Nodes, loads: Loads, control: ControlArrays, s: StateArrays):
+        """a = a(x, v, t) of the state (its f holds the elastic force of x); f ← 0."""
+        i = wp.tid()
+        s.a[i] = acceleration(nodes, i, applied(loads, control, s, i), s.v[i])
+        s.f[i] = k.vec2c()
+
+    @wp.kernel(module="unique", module_options=options)
+    def verlet_drift(nodes: Nodes, control: ControlArrays, dt: S, s_in: StateArrays,
+                     s_out: StateArrays):
+        """out.v = v_½ = v + ½ Δt a_n, out.x = x + Δt v_½; control work ½ Δt f_c · v_½."""
+        i = wp.tid()
+        vh = s_in.v[i] + half * dt * s_in.a[i]
+        s_out.v[i] = vh
+        s_out.x[i] = s_in.x[i] + dt * vh
+        control_work(nodes, control, i, half * dt, vh)
+        begin(s_in, s_out, i)
+
+    @wp.kernel(module="unique", module_options=options)
+    def verlet_kick(nodes: Nodes, loads: Loads, control: ControlArrays, dt: S, s: StateArrays):
+        """a_{n+1} = a(x_{n+1}, v_½), v ← v_½ + ½ Δt a_{n+1}; W += ½ Δt f_ext,n+1 · v_½."""
+        i = wp.tid()
+        vh = s.v[i]
+        a = acceleration(nodes, i, applied(loads, control, s, i), vh)
+        s.a[i] = a
+        s.v[i] = vh + half * dt * a
+        s.f[i] = k.vec2c()
+        if loads.active != 0:
+            fe = s.f_ext[i]
+            if fe[0] != S(0.0) or fe[1] != S(0.0):
+                wp.atomic_add(s.work, k.node_slot(nodes, i), wp.float64(half * dt * wp.dot(fe, vh)))
+        control_work(nodes, control, i, half * dt, vh)
+
+    @wp.kernel(module="unique", module_options=options)
+    def rk4_stage(nodes: Nodes, control: ControlArrays, dt: S, weight: S, next_coef: S,
+                  last: int, s_in: StateArrays, pv: wp.array(dtype=vec2),
+                  xs: wp.array(dtype=vec2), vs: wp.array(dtype=vec2), f: wp.array(dtype=k.vec2c),
+                  f_ext: wp.array(dtype=vec2), traction: int, xa: wp.array(dtype=vec2),
+                  va: wp.array(dtype=vec2), s_out: StateArrays):
+        """k = (v_s, a(x_s, v_s, t_s)) at the stage point (velocity pv) with its forces f, f_ext;
+        accumulate weight · k in (xa, va); write the next stage point y_n + next_coef Δt k into
+        (xs, vs), or, at the last stage, y_{n+1} = y_n + Δt/6 Σ weight k into s_out."""
+        i = wp.tid()
+        fe = vec2()
+        if traction != 0:
+            fe = f_ext[i]
+        force = vec2(f[i]) + fe
+        if control.active != 0:
+            force = force + control.force[i]
+        kx = pv[i]
+        kv = acceleration(nodes, i, force, kx)
+        f[i] = k.vec2c()
+        sx = xa[i] + weight * kx
+        sv = va[i] + weight * kv
+        slot = k.node_slot(nodes, i)
+        if traction != 0:
+            if fe[0] != S(0.0) or fe[1] != S(0.0):
+                wp.atomic_add(s_out.work, slot, wp.float64(weight * dt / S(6.0) * wp.dot(fe, kx)))
+        control_work(nodes, control, i, weight * dt / S(6.0), kx)
+        if last != 0:
+            s_out.x[i] = s_in.x[i] + dt / S(6.0) * sx
+            s_out.v[i] = s_in.v[i] + dt / S(6.0) * sv
+            xa[i] = vec2()
+            va[i] = vec2()
+            if i == 0:
+                s_out.clock[0] = s_in.clock[0] + 1
+        else:
+            xa[i] = sx
+            va[i] = sv
+            xs[i] = s_in.x[i] + next_coef * dt * kx
+            vs[i] = s_in.v[i] + next_coef * dt * kv
+
+    return SimpleNamespace(symplectic_euler=symplectic_euler, verlet_prime=verlet_prime,
+                           verlet_drift=verlet_drift, verlet_kick=verlet_kick,
+                           rk4_stage=rk4_stage, acceleration=acceleration, applied=applied,
+                           begin=begin, control_work=control_work)

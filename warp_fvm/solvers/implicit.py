@@ -1,0 +1,176 @@
+"""Implicit Euler and implicit midpoint: Newton's method per step (formulas: ``implicit_kernels.py``).
+
+The tangent J = α M + θ K is assembled on the device into a ``warp.sparse`` BSR matrix of 2 × 2
+blocks and solved with ``warp.optim.linear`` CG (GMRES when CG fails, e.g. for an indefinite
+StVK tangent under compression), Jacobi-preconditioned; a backtracking line search on ‖g‖ keeps
+each Newton step decreasing the residual, and a mass shift retries a step that fails. Launched
+one by one (the Newton loop checks convergence on the host), so never graph-captured.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from types import SimpleNamespace
+
+import numpy as np
+import warp as wp
+import warp.optim.linear as wl
+import warp.sparse as ws
+
+from .base import Solver
+from .implicit_kernels import make_implicit_kernels
+
+log = logging.getLogger("warp_fvm")
+
+
+@dataclass(frozen=True)
+class NewtonOptions:
+    """tolerance: relative Newton residual; max_newton: Newton iterations per step;
+    linear_solver: ``"cg"`` (GMRES fallback) or ``"gmres"``; max_linear: Krylov iterations per
+    Newton step."""
+
+    tolerance: float = 1e-8
+    max_newton: int = 25
+    linear_solver: str = "cg"
+    max_linear: int = 1000
+
+
+class NewtonStats:
+    """Counts over a run, for the summary and the log."""
+
+    def __init__(self):
+        self.steps = self.newton = self.linear = self.fallbacks = 0
+        self.worst_residual = 0.0
+
+    def __str__(self):
+        per = max(self.steps, 1)
+        return (f"Newton: {self.newton / per:.2f} iterations/step, {self.linear / per:.1f} linear "
+                f"iterations/step, {self.fallbacks} shifted retries, worst final relative "
+                f"residual {self.worst_residual:.2e}")
+
+
+class _Implicit(Solver):
+    """Newton–Krylov step of implicit Euler (θ = 1) or implicit midpoint (θ = ½)."""
+
+    explicit = False
+    theta: float
+
+    def __init__(self, model, options: NewtonOptions | None = None):
+        super().__init__(model)
+        self.options = options or NewtonOptions()
+        self.stats = NewtonStats()
+        self.kk = make_implicit_kernels(model.precision, model.law, model.k.batched,
+                                        model.deterministic)
+        n, dev, vec2, S = model.vertex_count, model.device, model.k.vec2, model.k.S
+        mk = lambda: wp.zeros(n, dtype=vec2, device=dev)  # noqa: E731
+        nnz = 9 * model.triangle_count + n
+        self._buffers = SimpleNamespace(
+            xn=mk(), vn=mk(), xt=mk(), trial=mk(), r=mk(), d=mk(),
+            fe=wp.zeros(n if model.loaded_count else 1, dtype=vec2, device=dev),
+            size=wp.zeros(n, dtype=S, device=dev),
+            rows=wp.zeros(nnz, dtype=int, device=dev), cols=wp.zeros(nnz, dtype=int, device=dev),
+            values=wp.zeros(nnz, dtype=model.k.mat22, device=dev),
+            A=ws.bsr_zeros(n, n, model.k.mat22, device=dev))
+        eps = float(np.finfo(model.precision.state_np).eps)
+        self._tol = max(self.options.tolerance, 50.0 * eps)
+        # Round-off floor of ‖r‖: the force evaluation error per vertex, over the vertices.
+        extent = float(np.ptp(model.rest, axis=0).max())
+        self._atol = 100.0 * model.force_noise(extent) * np.sqrt(n)
+
+    def _coefficients(self, dt: float, c: float):
+        if self.theta == 1.0:
+            return (1.0 + c * dt) / dt**2, 1.0 / dt, 1.0 / dt, 0.0
+        return 2.0 / dt**2 + c / dt, 2.0 / dt, 2.0 / dt, 1.0  # α, β, v = a dx − b v_n
+
+    def _residual(self, x, dt, alpha, beta, state, control) -> tuple[float, float]:
+        """(‖r‖, ‖size‖) at positions x."""
+        m, b, kk, S = self.model, self._buffers, self.kk, self.model.k.S
+        dev = m.device
+        wp.launch(kk.blend, m.vertex_count, inputs=[b.xn, x, S(self.theta), b.xt], device=dev)
+        state.f.zero_()
+        self._elastic_forces(b.xt, state.f)
+        wp.launch(kk.residual, m.vertex_count,
+                  inputs=[m.nodes, m.loads, control, S(alpha), S(beta), x, b.xn, b.vn, state.f,
+                          b.fe, b.r, b.size], device=dev)
+        return float(np.linalg.norm(b.r.numpy())), float(np.linalg.norm(b.size.numpy()))
+
+    def step(self, state_in, state_out, dt: float, control=None) -> None:
+        m, b, kk, S, dev = self.model, self._buffers, self.kk, self.model.k.S, self.model.device
+        n, t = m.vertex_count, m.triangle_count
+        c = self._control(control)
+        alpha, beta, va, vb = self._coefficients(dt, m.damping)
+        wp.copy(b.xn, state_in.x)
+        wp.copy(b.vn, state_in.v)
+        m.set_tractions(state_in, dt, self.theta, out=b.fe)  # at t_θ, held for the whole solve
+        x = state_out.x
+        wp.launch(kk.axpy, n, inputs=[b.xn, b.vn, S(dt), x], device=dev)  # predictor x_n + Δt v_n
+        norm, size = self._residual(x, dt, alpha, beta, state_in, c)
+        scale = max(size, float(np.finfo(m.precision.state_np).tiny))
+        iterations, shift = 0, 0.0
+        while norm > max(self._tol * scale, self._atol) and iterations < self.options.max_newton:
+            iterations += 1
+            # J = α M + θ K; when a Newton step fails to reduce ‖g‖ (an indefinite StVK tangent
+            # far from the solution), retry with J + shift·α M (shift 1, 10, 100, ...).
+            wp.launch(kk.stiffness_triplets, t, inputs=[m.elements, m.nodes, b.xt,
+                      S(self.theta), b.rows, b.cols, b.values], device=dev)
+            wp.launch(kk.mass_triplets, n, inputs=[m.nodes, S(alpha * (1.0 + shift)), 9 * t,
+                      b.rows, b.cols, b.values], device=dev)
+            ws.bsr_set_from_triplets(b.A, b.rows, b.cols, b.values)
+            b.d.zero_()
+            self._solve(b.A, b.r, b.d)
+            step, trial = 1.0, norm
+            while step >= 1.0 / 16:  # backtracking on ‖g‖
+                wp.launch(kk.axpy, n, inputs=[x, b.d, S(step), b.trial], device=dev)
+                trial, trial_size = self._residual(b.trial, dt, alpha, beta, state_in, c)
+                if trial < (1.0 - 1e-4 * step) * norm:
+                    break
+                step *= 0.5
+            if trial < norm:
+                wp.copy(x, b.trial)
+                norm, scale = trial, max(trial_size, scale)
+                shift = shift / 10.0 if shift > 1.0 else 0.0
+            else:
+                shift = 1.0 if shift == 0.0 else 10.0 * shift
+                self.stats.fallbacks += 1
+                self._residual(x, dt, alpha, beta, state_in, c)  # restore r, x_θ at x
+        self.stats.steps += 1
+        self.stats.newton += iterations
+        self.stats.worst_residual = max(self.stats.worst_residual,
+                                        norm / max(scale, self._atol / self._tol))
+        log.debug("implicit step: %d Newton iterations, residual %.3e (size %.3e)", iterations,
+                  norm, scale)
+        state_in.f.zero_()
+        if state_out is not state_in:
+            wp.copy(state_out.work, state_in.work)
+        wp.launch(kk.finish, n, inputs=[m.nodes, m.loads, c, b.xn, b.vn, x, S(va), S(vb), b.fe,
+                  state_out.work, state_out.v], device=dev)
+        state_out.clock.assign(state_in.clock.numpy() + 1)
+        m.set_tractions(state_out, dt)
+
+    def _solve(self, A, r, d) -> None:
+        o = self.options
+        M = wl.preconditioner(A, "diag")
+        tol = min(1e-3, 0.1 * self._tol ** 0.5)
+        floor = 0.1 * self._atol  # Warp's default absolute tolerance (1e-5) would stall Newton
+        solver = wl.gmres if o.linear_solver == "gmres" else wl.cg
+        iters, res, atol = solver(A, r, d, tol=tol, atol=floor, maxiter=o.max_linear, M=M,
+                                  use_cuda_graph=False)
+        self.stats.linear += int(iters)
+        if solver is wl.cg and not (float(res) <= float(atol)):
+            d.zero_()
+            iters, res, atol = wl.gmres(A, r, d, tol=tol, atol=floor, maxiter=o.max_linear,
+                                        M=M, use_cuda_graph=False)
+            self.stats.linear += int(iters)
+
+
+class ImplicitEuler(_Implicit):
+    """Backward Euler: first order, unconditionally stable, dissipates energy."""
+
+    name, order, theta = "implicit_euler", 1, 1.0
+
+
+class ImplicitMidpoint(_Implicit):
+    """Implicit midpoint: second order, symplectic, conserves the energy of a linear material."""
+
+    name, order, theta = "implicit_midpoint", 2, 0.5
