@@ -8,7 +8,7 @@ by vertex lists (as ``[mesh.sides]`` in a scene file). The dict holds the same k
     python examples/scene_in_code.py [--out out/tapered] [--device cpu]
 
 writes out/tapered/tapered.usd, series.csv, energy.png, the ParaView series and a picture of the
-last frame (``warp-fvm render``).
+last frame (``warp_fvm.render``, as ``warp-fvm render`` draws it).
 """
 
 import argparse
@@ -16,8 +16,6 @@ import argparse
 import numpy as np
 
 import warp_fvm as wf
-from warp_fvm.cli import main as cli_main
-from warp_fvm import quiet as quiet_warp
 
 
 def tapered_beam(length=4.0, root=1.2, tip=0.6, nx=16, ny=4):
@@ -32,7 +30,7 @@ def tapered_beam(length=4.0, root=1.2, tip=0.6, nx=16, ny=4):
     return vertices, triangles, index[0].tolist(), index[-1].tolist()
 
 
-def tapered_scene() -> wf.Scene:
+def tapered_scene(duration: float = 1.0) -> wf.Scene:
     vertices, triangles, left, right = tapered_beam()
     return wf.parse_scene({
         "name": "tapered",
@@ -40,7 +38,7 @@ def tapered_scene() -> wf.Scene:
         "mesh": {"shape": "triangles", "vertices": vertices.tolist(),
                  "triangles": triangles.tolist(), "sides": {"left": left, "right": right}},
         "material": {"model": "stvk", "young": 2.0e5, "poisson": 0.3, "density": 100.0},
-        "time": {"dt": 1.0e-3, "duration": 1.0, "output_every": 10},
+        "time": {"dt": 1.0e-3, "duration": duration, "output_every": 10},
         "gravity": {"acceleration": [0.0, -9.81]},
         "fixed": [{"side": "left"}],
         # A downward pull on the tip for the first 0.25 s, then released.
@@ -53,16 +51,18 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", default="out/tapered", help="output folder")
     parser.add_argument("--device", default="cpu", help="Warp device (default: cpu)")
+    parser.add_argument("--quick", action="store_true", help="0.05 s only (a smoke test)")
     args = parser.parse_args()
-    quiet_warp()
-    scene = tapered_scene()
+    wf.quiet()
+    scene = tapered_scene(0.05 if args.quick else 1.0)
     print(f"{scene.name}: {scene.mesh.vertex_count} vertices, {scene.mesh.triangle_count} "
           f"triangles, {scene.time.steps} steps")
     result = wf.run_scene(scene, args.device, args.out,
                           outputs=wf.OutputOptions(vtk=True, usd_color="von_mises"))
     print(result.summary())
-    # The same pictures as the command line draws: the last frame, coloured by von Mises stress.
-    cli_main(["render", args.out, "--frames", str(result.frame_count - 1), "--field", "von_mises"])
+    # The same pictures as `warp-fvm render`: the last frame, coloured by von Mises stress.
+    written = wf.render(args.out, frames=[result.frame_count - 1], field="von_mises")
+    print("wrote " + ", ".join(map(str, written)))
 
 
 if __name__ == "__main__":

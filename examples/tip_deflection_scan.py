@@ -20,9 +20,9 @@ from warp_fvm import quiet as quiet_warp
 YOUNG = [1.0e5, 1.25e5, 1.5e5, 2.0e5, 3.0e5, 4.0e5]  # Pa; much softer and a corner inverts
 
 
-def peak_deflection(young: float, device: str) -> float:
+def peak_deflection(young: float, device: str, overrides=()) -> float:
     """Largest downward displacement of the probe [m] over the scene's duration."""
-    scene = wf.load_scene("cantilever_gravity", [f"material.young={young!r}"])
+    scene = wf.load_scene("cantilever_gravity", [f"material.young={young!r}", *overrides])
     sim = wf.Simulation(scene, device)
     lowest = 0.0
     while sim.step_count < sim.total_steps:
@@ -46,11 +46,15 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", default="tip_deflection.png", help="picture to write")
     parser.add_argument("--device", default="cpu", help="Warp device (default: cpu)")
+    parser.add_argument("--quick", action="store_true",
+                        help="two moduli and 0.1 s each (a smoke test)")
     args = parser.parse_args()
     quiet_warp()  # no Warp banner
     scene = wf.load_scene("cantilever_gravity")
-    peaks = [peak_deflection(e, args.device) for e in YOUNG]
-    for e, d in zip(YOUNG, peaks):
+    moduli = YOUNG[:2] if args.quick else YOUNG
+    overrides = ["time.duration=0.1"] if args.quick else []
+    peaks = [peak_deflection(e, args.device, overrides) for e in moduli]
+    for e, d in zip(moduli, peaks):
         print(f"E = {e:9.3g} Pa: peak tip deflection {d:.4f} m "
               f"(2x static beam theory {beam_theory(e, scene):.4f} m)")
 
@@ -60,10 +64,10 @@ def main() -> None:
     fig = Figure(figsize=(6, 4), layout="constrained")
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()
-    fine = np.linspace(min(YOUNG), max(YOUNG), 100)
+    fine = np.linspace(min(moduli), max(moduli), 100)
     ax.plot(fine, [beam_theory(e, scene) for e in fine], color="0.5", linestyle="--",
             label="2 × static Euler–Bernoulli")
-    ax.plot(YOUNG, peaks, "o-", label="warp_fvm (StVK, 14 × 4 cells)")
+    ax.plot(moduli, peaks, "o-", label="warp_fvm (StVK, 14 × 4 cells)")
     ax.set_xlabel("Young's modulus E [Pa]")
     ax.set_ylabel("peak tip deflection [m]")
     ax.set_title("cantilever under its own weight")
