@@ -48,7 +48,7 @@ def test_documented_schema_loads(tmp_path):
     path = tmp_path / "s.toml"
     path.write_text(ISSUE_SCHEMA)
     s = load_scene(path)
-    assert s.name == "cantilever_gravity" and s.precision == "float32"
+    assert s.name == "cantilever_gravity" and s.precision == "mixed"  # the default
     assert s.mesh.triangle_count == 14 * 4 * 2
     assert s.gravity == (0.0, -9.81) and s.fixed == ("left",)
     assert s.tractions[0].stop == 0.2 and s.time.steps == 1000

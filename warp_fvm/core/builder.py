@@ -57,7 +57,7 @@ class ModelBuilder:
     """
 
     def __init__(self, mesh: TriMesh, material: Material, *, precision: str | Precision =
-                 "float32", gravity: tuple[float, float] | None = None, damping: float = 0.0):
+                 "mixed", gravity: tuple[float, float] | None = None, damping: float = 0.0):
         if not isinstance(mesh, TriMesh):
             raise TypeError(f"mesh must be a TriMesh, got {type(mesh).__name__}")
         if not isinstance(material, Material):

@@ -24,6 +24,7 @@ from ..solvers import EXPLICIT_METHODS, METHODS
 from .schema import Table, apply_override
 
 SHAPES = ("rectangle", "triangles")
+DEFAULT_PRECISION = "mixed"  # state in float64, element work in float32 (docs/precision.md)
 BUILTIN_DIR = Path(__file__).resolve().parent.parent / "scenes"
 DEFAULT_SCENE = "cantilever_gravity"
 MAX_STEPS = 1e12
@@ -150,7 +151,7 @@ def parse_scene(data: dict, source: str = "<scene>", default_name: str = "scene"
     name = root.string("name", default_name)
     if not re.fullmatch(r"[A-Za-z0-9_.-]+", name):
         raise root.error("name", "may hold only letters, digits, '_', '.' and '-'", name)
-    precision = root.choice("precision", tuple(PRECISIONS), "float32")
+    precision = root.choice("precision", tuple(PRECISIONS), DEFAULT_PRECISION)
     try:
         mesh, origin = _read_mesh(root.table("mesh", required=True))
     except ValueError as exc:

@@ -86,6 +86,13 @@ def run_loop(sim, recorders, *, total: int, write_first: bool = True, should_sto
                 raise KeyboardInterrupt
             sim.step(min(every, total - sim.step_count))
             record()
+        if sim.step_count >= total or out.at_rest:
+            for i, frame in enumerate(out.last):
+                try:
+                    sim.detectors[i].finish(frame, sim, i)
+                except SimulationFailure as failure:
+                    out.failure = (i, failure)
+                    raise
     except SimulationFailure:
         pass
     except KeyboardInterrupt:

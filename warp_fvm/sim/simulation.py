@@ -22,6 +22,7 @@ import warp as wp
 from ..core.diagnostics import Frame, Reductions
 from ..core.fields import Fields, eval_fields
 from ..core.probes import probe_at
+from ..core.roundoff import round_off
 from .checks import FailureDetector
 
 
@@ -80,11 +81,15 @@ class Simulation:
         self.control = None  # a ``Control`` applied in every step, when a script sets one
         self.step_count = 0
         self.use_graph = solver.explicit if use_graph is None else (use_graph and solver.explicit)
-        self.detectors = [FailureDetector(energy_growth, model.law.survives_inversion)
-                          for _ in range(model.variant_count)]
         self._reductions = Reductions(model)
+        rest = model.state(x=model.rest, v=np.zeros_like(model.rest))
+        self.round_off = round_off(model, model.initial_positions,
+                                   self._reductions.run(rest, rest.x).elastic)
+        self.detectors = [FailureDetector(energy_growth, model.law.survives_inversion,
+                                          self.round_off) for _ in range(model.variant_count)]
         self._graphs: dict[int, wp.Graph] = {}
         self._host: dict = {}
+        self._floor = None
 
     # -- stepping ------------------------------------------------------------------------------
     @property
@@ -218,9 +223,14 @@ class Simulation:
         return self.frames()[0]
 
     def check(self, frame: Frame, variant: int = 0) -> None:
-        """Raise ``SimulationFailure`` for a non-finite state, an inverted triangle or energy
-        growth of ``variant`` (``checks.FailureDetector``)."""
+        """Raise ``SimulationFailure`` for a non-finite state, an inverted triangle, spurious
+        energy or an unconverged implicit step of ``variant`` (``checks.FailureDetector``)."""
         self.detectors[variant].check(frame, self, variant)
+
+    def finish(self, frames: list[Frame]) -> None:
+        """The end-of-run checks of every variant (a mesh still inverted fails)."""
+        for i, frame in enumerate(frames):
+            self.detectors[i].finish(frame, self, i)
 
     # -- static equilibrium --------------------------------------------------------------------
     def elastic_forces(self) -> np.ndarray:
@@ -241,11 +251,14 @@ class Simulation:
         return float(np.linalg.norm(elastic + load)), float(scale)
 
     def residual_floor(self) -> float:
-        """Round-off level of ‖f_elastic‖ [N] over the free vertices (``Model.force_noise``
-        at the current size of the coordinates)."""
-        extent = float(np.abs(self.positions()).max())
-        return 100.0 * self.model.force_noise(extent) * np.sqrt(
-            np.count_nonzero(~self.model.fixed_mask))
+        """Round-off level of ‖f_elastic‖ [N] over the free vertices: 10 × the norm of the
+        elastic forces the model computes for its own rest shape (exactly zero in exact
+        arithmetic; positions stored in the state precision, forces in the compute one)."""
+        if self._floor is None:
+            free = ~self.model.fixed_mask
+            noise = np.linalg.norm(self.model.elastic_forces(self.model.rest)[free])
+            self._floor = 10.0 * float(noise)
+        return self._floor
 
     def at_rest(self, frame: Frame, tolerance: float) -> bool:
         """Static: kinetic/elastic energy below ``tolerance`` and the out-of-balance force below

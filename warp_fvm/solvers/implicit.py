@@ -41,6 +41,7 @@ class NewtonStats:
 
     def __init__(self):
         self.steps = self.newton = self.linear = self.fallbacks = 0
+        self.unconverged = 0  # steps that ended above the tolerance (a failure, sim/checks.py)
         self.worst_residual = 0.0
 
     def __str__(self):
@@ -72,7 +73,8 @@ class _Implicit(Solver):
             rows=wp.zeros(nnz, dtype=int, device=dev), cols=wp.zeros(nnz, dtype=int, device=dev),
             values=wp.zeros(nnz, dtype=model.k.mat22, device=dev),
             A=ws.bsr_zeros(n, n, model.k.mat22, device=dev))
-        eps = float(np.finfo(model.precision.state_np).eps)
+        # Newton cannot resolve a residual below the round-off of the element forces.
+        eps = float(np.finfo(model.precision.compute_np).eps)
         self._tol = max(self.options.tolerance, 50.0 * eps)
         # Round-off floor of ‖r‖: the force evaluation error per vertex, over the vertices.
         extent = float(np.ptp(model.rest, axis=0).max())
@@ -136,6 +138,8 @@ class _Implicit(Solver):
                 self._residual(x, dt, alpha, beta, state_in, c)  # restore r, x_θ at x
         self.stats.steps += 1
         self.stats.newton += iterations
+        if norm > max(self._tol * scale, self._atol):
+            self.stats.unconverged += 1
         self.stats.worst_residual = max(self.stats.worst_residual,
                                         norm / max(scale, self._atol / self._tol))
         log.debug("implicit step: %d Newton iterations, residual %.3e (size %.3e)", iterations,
