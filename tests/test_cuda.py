@@ -68,3 +68,54 @@ def test_cuda_integrators_match_cpu(method):
     for sim in (cpu, gpu):
         sim.step(sim.total_steps)
     np.testing.assert_allclose(gpu.positions(), cpu.positions(), rtol=0, atol=1e-7)
+
+
+@pytest.mark.parametrize("method", ["symplectic_euler", "verlet", "rk4"])
+def test_cuda_mixed_precision_matches_cpu(method):
+    """Mixed precision (float64 state, float32 element work) on the GPU agrees with the CPU to
+    the round-off of float32 forces summed in another order."""
+    scene = load_scene(SCENES / "traction_release.toml", ['precision="mixed"',
+                       f'integrator.method="{method}"', "time.duration=0.2"])
+    cpu, gpu = Simulation(scene, "cpu"), Simulation(scene, "cuda:0")
+    for sim in (cpu, gpu):
+        sim.step(sim.total_steps)
+    amplitude = np.abs(cpu.positions() - cpu.model.rest).max()
+    np.testing.assert_allclose(gpu.positions(), cpu.positions(), rtol=0, atol=1e-5 * amplitude)
+
+
+def test_cuda_sweep_matches_single_runs():
+    from warp_fvm.sim.sweep import stacked_simulation
+
+    scenes = [load_scene(SCENES / "cantilever_traction.toml", ['precision="float64"',
+              f"material.young={e}", "time.duration=0.05"]) for e in (1e5, 2e5)]
+    batch = stacked_simulation(scenes, "cuda:0")
+    batch.step(50)
+    for i, scene in enumerate(scenes):
+        alone = Simulation(scene, "cpu")
+        alone.step(50)
+        v, _ = batch.model.variant_slices(i)
+        np.testing.assert_allclose(batch.positions()[v], alone.positions(), rtol=0, atol=1e-9)
+
+
+def test_cuda_control_force_and_state_swapping():
+    import warp_fvm as wf
+
+    mesh = wf.rectangle(3.0, 1.5, cells=(6, 2))
+    b = wf.ModelBuilder(mesh, wf.StVK(young=1e5, poisson=0.3, density=100.0), precision="float64")
+    b.fix("left")
+    results = []
+    for device in ("cpu", "cuda:0"):
+        model = b.finalize(device)
+        solver, control = wf.Verlet(model), model.control()
+        f = np.zeros((model.vertex_count, 2))
+        f[mesh.side_vertices("right"), 1] = -100.0
+        control.force.assign(f)
+        s0, s1 = model.state(), model.state()
+        solver.init_state(s0, control)
+        solver.init_state(s1, control)
+        for _ in range(40):
+            solver.step(s0, s1, 1e-3, control)
+            s0, s1 = s1, s0
+        results.append((s0.x.numpy(), control.work.numpy()[0]))
+    np.testing.assert_allclose(results[1][0], results[0][0], rtol=0, atol=1e-10)
+    assert results[1][1] == pytest.approx(results[0][1], rel=1e-9)
