@@ -131,7 +131,7 @@ def run_case(load: str, ny: int, method: str, dt: float, every: int, precision: 
             u.append((frame.probe_ux, frame.probe_uy))
     except SimulationFailure as exc:
         failure = str(exc)[:100]
-    stats = getattr(sim.integrator, "stats", None)
+    stats = sim.solver.stats
     return dict(times=np.array(times), u=np.array(u, dtype=np.float64), wall=wall,
                 timed_steps=timed_steps, simulated=timed_steps * dt, failure=failure,
                 triangles=sim.model.triangle_count,

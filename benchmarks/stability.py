@@ -44,7 +44,7 @@ def stays_bounded(sc, seed=0) -> bool:
     rng = np.random.default_rng(seed)
     v = 1e-3 * rng.standard_normal((sim.model.vertex_count, 2))
     v[sim.model.fixed_mask] = 0.0
-    sim.state.v.assign(v.astype(sim.model.np_scalar))
+    sim.state.v.assign(v.astype(sim.model.precision.state_np))
     try:
         while sim.step_count < sim.total_steps:
             sim.step(sc.time.output_every)
@@ -104,8 +104,8 @@ def implicit_rows(poisson=0.3, cells=(14, 4)):
             err = np.sqrt(np.mean((np.array(u) - np.interp(t, t_ref, u_ref)) ** 2))
             rows.append(dict(method=method, dt_over_explicit_limit=factor, dt=dt, bounded=ok,
                              rms_probe_error=err, peak_reference=np.abs(u_ref).max(),
-                             newton_per_step=sim.integrator.stats.newton / max(
-                                 sim.integrator.stats.steps, 1),
+                             newton_per_step=sim.solver.stats.newton / max(
+                                 sim.solver.stats.steps, 1),
                              wall_s=time.perf_counter() - start,
                              failure="" if ok else reason[:80]))
     return rows

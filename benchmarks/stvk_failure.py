@@ -17,11 +17,11 @@ import warp as wp
 
 from warp_fvm import Simulation, SimulationFailure, load_scene
 from warp_fvm import quiet as quiet_warp
-from warp_fvm.core.materials import lame, material_funcs
+from warp_fvm.core.materials import lame, material_class
 
 
 def p11(model: str, a: np.ndarray, lam: float, mu: float) -> np.ndarray:
-    law = material_funcs(wp.float64, model)
+    law = material_class(model).funcs(wp.float64)
     mat22d = wp.types.matrix((2, 2), wp.float64)
 
     @wp.kernel(module="unique")

@@ -4,7 +4,7 @@
         [--steps 200] [--repeats 3] [--precision float32] [--csv out/sweep_rate.csv]
 
 Each (size, K): K variants of a clamped beam under gravity with Young's moduli spread over
-1e5..2e5 Pa (no outputs). Batched: one ``BatchSimulation`` of the K stacked meshes, --steps
+1e5..2e5 Pa (no outputs). Batched: one ``stacked_simulation`` of the K stacked meshes, --steps
 steps replayed as one graph. One by one: K ``Simulation``s, each stepping --steps (its own
 graph), in turn. Warm-up (compile, capture) excluded; median of --repeats. Rate = K × triangles
 × steps / wall time. Prints a table and writes CSV.
@@ -20,7 +20,7 @@ import numpy as np
 import warp as wp
 
 from warp_fvm import Simulation, load_scene
-from warp_fvm.sim.sweep import BatchSimulation
+from warp_fvm.sim.sweep import stacked_simulation
 from warp_fvm import quiet as quiet_warp
 
 
@@ -68,7 +68,7 @@ def main():
             variants = scenes(nx, ny, k, a.precision)
             tris = sum(s.mesh.triangle_count for s in variants)
             work = tris * a.steps
-            batched = work / timed([BatchSimulation(variants, device)], device, a.steps,
+            batched = work / timed([stacked_simulation(variants, device)], device, a.steps,
                                    a.repeats)
             single = work / timed([Simulation(s, device) for s in variants], device, a.steps,
                                   a.repeats)
