@@ -1,7 +1,8 @@
 """The "same run" table: warp_fvm against its peers, same mesh, same dt, same number of steps.
 
     python benchmarks/compare.py [--device cpu] [--sizes 14x4,50x12,100x25,200x50,400x250]
-        [--precision float32] [--dt 1e-5] [--steps N] [--repeats 5] [--peers numpy,newton]
+        [--precision float32] [--dt 1e-5] [--steps N] [--repeats 5] [--min-seconds 0]
+        [--peers numpy,newton]
         [--newton-python .venv-newton/bin/python] [--copy-mib 256]
         [--csv out/compare.csv] [--png out/compare.png]
 
@@ -16,8 +17,9 @@ For each rectangle mesh (the clamped beam of the benchmarks: gravity, left side 
 
 Each batch is ``steps`` steps (by default 4e6 / triangles, clamped to [20, 2000], even), the same
 for every implementation; warm-up (compiling, capturing, one batch) is excluded and the median of
-``--repeats`` batches is reported. The implementations in this process take turns batch by batch,
-so that bursts of machine noise hit them alike; Newton under ``--newton-python`` is timed apart
+``--repeats`` batches (more until ``--min-seconds`` have passed) is reported. The implementations
+in this process take turns batch by batch (``common.time_batches``), so that bursts of machine
+noise hit them alike; Newton under ``--newton-python`` is timed apart
 (its mode ends in "/subproc"). ``ours/this`` is ours' steps/s over that row's; on the floor row
 it is the fraction of the bandwidth floor that ours reaches.
 
@@ -35,23 +37,19 @@ read and cleared: ≥ 6 s per vertex beyond the floor). On a CPU whose caches ho
 set, a step can beat this DRAM floor.
 """
 
-import argparse
-import csv
 import json
 import os
-import statistics
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 import warp as wp
 
+import common
 import numpy_baseline
 from warp_fvm import Simulation
-from warp_fvm import quiet as quiet_warp
 
 HERE = Path(__file__).resolve().parent
 
@@ -62,25 +60,15 @@ def default_steps(triangles):
     return n + n % 2
 
 
-def synced(device, step):
-    """A timed batch: ``step()`` and wait for the device."""
-    def batch():
-        step()
-        wp.synchronize_device(device)
-    return batch
-
-
 def ours_batch(scene, device, steps):
-    """(batch, sim): warp_fvm replaying one graph of ``steps`` steps, warmed up."""
+    """(batch, sim): warp_fvm replaying one graph of ``steps`` steps (compiled on first call)."""
     sim = Simulation(scene, device)
-    batch = synced(device, lambda: sim.step(steps))
-    batch()  # warm-up: compiles, captures the graph
-    return batch, sim
+    return common.synced(lambda: sim.step(steps), device), sim
 
 
 def numpy_batch(scene, steps):
+    """A batch of ``steps`` steps of the numpy peer."""
     sim = numpy_baseline.NumpyFVM(scene)
-    sim.step(steps)  # warm-up
     return lambda: sim.step(steps)
 
 
@@ -93,50 +81,31 @@ def newton_peer_module():
 
 
 def newton_batch(newton_peer, scene, device, steps):
-    """(batch, mode) of the Newton peer in this process, warmed up."""
+    """(batch, mode) of the Newton peer in this process."""
     beam = newton_peer.NewtonBeam(scene, device)
-    batch = synced(device, lambda: beam.step(steps))
-    batch()  # warm-up: compiles, captures
-    return batch, beam.mode
+    return common.synced(lambda: beam.step(steps), device), beam.mode
 
 
-def newton_subprocess(python, device, size, steps, repeats, dt):
+def newton_subprocess(python, device, size, steps, repeats, dt, min_seconds):
     """(seconds per step, mode) of benchmarks/newton_peer.py run under another ``python``."""
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "newton.json"
         path = [str(HERE.parent)] + [p for p in [os.environ.get("PYTHONPATH")] if p]
         subprocess.run([python, str(HERE / "newton_peer.py"), "--device", str(device), "--sizes",
                         size, "--steps", str(steps), "--repeats", str(repeats), "--dt", repr(dt),
-                        "--json", str(out)], env=dict(os.environ, PYTHONPATH=os.pathsep.join(path)),
-                       check=True, stdout=subprocess.DEVNULL)
+                        "--min-seconds", repr(min_seconds), "--json", str(out)],
+                       env=dict(os.environ, PYTHONPATH=os.pathsep.join(path)), check=True,
+                       stdout=subprocess.DEVNULL)
         row = json.loads(out.read_text())[0]
     return row["seconds_per_step"], row["mode"]
-
-
-def interleaved_medians(batches, repeats):
-    """Median wall time [s] of each batch, the batches taking turns so machine noise hits all."""
-    times = {name: [] for name in batches}
-    for _ in range(repeats):
-        for name, batch in batches.items():
-            t0 = time.perf_counter()
-            batch()
-            times[name].append(time.perf_counter() - t0)
-    return {name: statistics.median(t) for name, t in times.items()}
 
 
 def copy_bandwidth(device, mib, repeats=10):
     """Device copy bandwidth [B/s]: bytes read + written by ``wp.copy``, median of repeats."""
     src = wp.ones(mib * 2**20 // 4, dtype=wp.float32, device=device)
     dst = wp.empty_like(src)
-    wp.copy(dst, src)
-    wp.synchronize_device(device)
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        wp.copy(dst, src)
-        wp.synchronize_device(device)
-        times.append(time.perf_counter() - t0)
-    return 2 * src.capacity / statistics.median(times)
+    return 2 * src.capacity / common.time_batch(common.synced(lambda: wp.copy(dst, src), device),
+                                                repeats)
 
 
 def floor_bytes(vertices, triangles, scalar_bytes):
@@ -163,38 +132,35 @@ def plot(rows, path, title):
     fig.savefig(path, dpi=120)
 
 
+TABLE = common.Table(("cells", 9, ""), ("triangles", 9, ""), ("steps", 5, ""), ("impl", 7, ""),
+                     ("mode", 13, ""), ("us/step", 11, ".2f"), ("steps/s", 11, ",.0f"),
+                     ("tri-steps/s", 11, ".3g"), ("ours/this", 9, ".2f"))
+
+
 def main():
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    p.add_argument("--device", default="cpu")
-    p.add_argument("--sizes", default="14x4,50x12,100x25,200x50,400x250")
+    p = common.parser(__doc__, csv="compare.csv")
+    common.add_timing(p, "14x4,50x12,100x25,200x50,400x250", steps=None)
     p.add_argument("--precision", default="float32", choices=["float32", "float64"])
     p.add_argument("--dt", type=float, default=1e-5)
-    p.add_argument("--steps", type=int, help="steps per batch (default: see above)")
-    p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--peers", default="numpy,newton")
     p.add_argument("--newton-python", help="python with newton, used if this one lacks it")
     p.add_argument("--copy-mib", type=int, default=256)
-    p.add_argument("--csv", type=Path, default=Path("out/compare.csv"))
     p.add_argument("--png", type=Path, default=Path("out/compare.png"))
     a = p.parse_args()
-    quiet_warp()
-    wp.init()
-    device = wp.get_device(a.device)
+    device = common.init_device(a.device)
     peers = a.peers.split(",") if a.peers else []
     newton_peer = newton_peer_module() if "newton" in peers else None
     if "newton" in peers and newton_peer is None and not a.newton_python:
         print("newton: not importable and no --newton-python: skipped")
     bandwidth = copy_bandwidth(device, a.copy_mib)
     scalar_bytes = 4 if a.precision == "float32" else 8
-    title = f"{device} ({device.name}), {a.precision}, dt = {a.dt:g} s"
+    title = f"{common.describe(device)}, {a.precision}, dt = {a.dt:g} s"
     print(title)
     print(f"copy bandwidth {bandwidth / 1e9:.1f} GB/s (wp.copy of {a.copy_mib} MiB, median)")
-    print(f"{'cells':>9} {'triangles':>9} {'steps':>5} {'impl':>7} {'mode':>13} {'us/step':>11} "
-          f"{'steps/s':>11} {'tri-steps/s':>11} {'ours/this':>9}")
+    print(TABLE.header())
     rows = []
-    for size in a.sizes.split(","):
-        nx, ny = (int(s) for s in size.split("x"))
-        scene = numpy_baseline.benchmark_scene(nx, ny, a.precision, a.dt)
+    for size, nx, ny in a.sizes:
+        scene = common.benchmark_scene(nx, ny, a.precision, a.dt)
         tris, verts = scene.mesh.triangle_count, scene.mesh.vertex_count
         steps = a.steps + a.steps % 2 if a.steps else default_steps(tris)
         batches, modes = {}, {"ours": "graph", "numpy": "host cpu"}
@@ -203,10 +169,11 @@ def main():
             batches["numpy"] = numpy_batch(scene, steps)
         if newton_peer is not None:
             batches["newton"], modes["newton"] = newton_batch(newton_peer, scene, device, steps)
-        seconds = {k: t / steps for k, t in interleaved_medians(batches, a.repeats).items()}
+        times = common.time_batches(batches, a.repeats, min_seconds=a.min_seconds)
+        seconds = {k: t / steps for k, t in times.items()}
         if newton_peer is None and "newton" in peers and a.newton_python:
             seconds["newton"], modes["newton"] = newton_subprocess(
-                a.newton_python, device, size, steps, a.repeats, a.dt)
+                a.newton_python, device, size, steps, a.repeats, a.dt, a.min_seconds)
             modes["newton"] += "/subproc"
         seconds["floor"], modes["floor"] = floor_bytes(verts, tris, scalar_bytes) / bandwidth, \
             "bandwidth"
@@ -214,21 +181,14 @@ def main():
             print(f"warning: {size}: ours ends in a non-finite state (dt too large?)")
         ours_s = seconds["ours"]
         for impl, per_step in seconds.items():
-            row = dict(device=str(device), name=device.name, precision=a.precision, dt=a.dt,
-                       cells=size, triangles=tris, steps=steps, impl=impl, mode=modes[impl],
-                       seconds_per_step=per_step, steps_per_second=1 / per_step,
-                       triangle_steps_per_second=tris / per_step, ours_over_this=per_step / ours_s,
-                       copy_bandwidth_bytes_per_second=bandwidth)
-            rows.append(row)
-            print(f"{size:>9} {tris:>9} {steps:>5} {impl:>7} {modes[impl]:>13} "
-                  f"{per_step * 1e6:>11.2f} {1 / per_step:>11,.0f} {tris / per_step:>11.3g} "
-                  f"{per_step / ours_s:>9.2f}")
-    a.csv.parent.mkdir(parents=True, exist_ok=True)
-    with open(a.csv, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
-    print(f"wrote {a.csv}")
+            rows.append(dict(**common.device_fields(device), precision=a.precision, dt=a.dt,
+                             cells=size, triangles=tris, steps=steps, impl=impl,
+                             mode=modes[impl], **common.rate_fields(per_step, tris),
+                             ours_over_this=per_step / ours_s,
+                             copy_bandwidth_bytes_per_second=bandwidth))
+            print(TABLE.row(size, tris, steps, impl, modes[impl],
+                            *common.rate_cells(per_step, tris), per_step / ours_s))
+    print(f"wrote {common.write_csv(a.csv, rows)}")
     try:
         plot(rows, a.png, title)
         print(f"wrote {a.png}")

@@ -3,57 +3,50 @@
     python benchmarks/determinism.py [--device cuda] [--cells 200x50] [--steps 2000]
 
 Each mode runs the same scene twice from the same start (``free_compressed`` on a finer mesh,
-float32, dt = 0.5 × the critical step at rest) and compares the final positions bit for bit: ``atomic`` (scatter with float atomics,
-the default), ``atomic + deterministic`` (Warp's DeterministicMode.RUN_TO_RUN) and ``gather``
-(one fused kernel, fixed summation order). Prints whether the repeats agree, their largest
-difference, and the step time of each mode (graph replay, warm-up excluded).
+float32, dt = 0.5 × the critical step at rest) and compares the final positions bit for bit:
+``atomic`` (scatter with float atomics, the default), ``atomic + deterministic`` (Warp's
+DeterministicMode.RUN_TO_RUN) and ``gather`` (one fused kernel, fixed summation order). Prints
+whether the repeats agree, their largest difference, and the step time of each mode: batches of
+100 steps replayed from a graph, the first (compiling, capturing) excluded, the median of the
+others (at least one), the faster of the two runs.
 """
 
-import argparse
-import time
-
 import numpy as np
-import warp as wp
 
+import common
 from warp_fvm import Simulation, load_scene
-from warp_fvm import quiet as quiet_warp
+
+TABLE = common.Table(("mode", 24, ""), ("repeats equal", 14, ""), ("max |dx| [m]", 13, ".3e"),
+                     ("us/step", 9, ".2f"))
 
 
 def run(device, cells, steps, deterministic, assembly, batch=100):
-    """Final positions after ``steps`` steps, and the median time per step of the batches."""
+    """Final positions [m] after max(steps, 2 batch) steps, and the time per step [s]."""
     nx, ny = cells
     scene = load_scene("free_compressed", [f"mesh.cells=[{nx},{ny}]", 'time.dt="auto"',
-                                           "integrator.safety=0.5",
-                                           "time.duration=1e3"])
+                                           "integrator.safety=0.5", "time.duration=1e3"])
     sim = Simulation(scene, device, deterministic=deterministic, assembly=assembly)
-    times = []
-    for _ in range(steps // batch):  # the first batch compiles and captures the graph
-        start = time.perf_counter()
-        sim.step(batch)
-        wp.synchronize_device(device)
-        times.append(time.perf_counter() - start)
-    return sim.positions(), float(np.median(times[1:])) / batch
+    timed = common.synced(lambda: sim.step(batch), device)
+    per_batch = common.time_batch(timed, max(1, steps // batch - 1))
+    return sim.positions(), per_batch / batch
 
 
 def main():
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    p.add_argument("--device", default="cpu")
-    p.add_argument("--cells", default="200x50")
+    p = common.parser(__doc__)
+    p.add_argument("--cells", type=common.parse_sizes, default="200x50")
     p.add_argument("--steps", type=int, default=2000)
     a = p.parse_args()
-    quiet_warp()
-    wp.init()
-    cells = tuple(int(c) for c in a.cells.split("x"))
-    print(f"device {a.device} ({wp.get_device(a.device).name}), cells {a.cells}, {a.steps} steps")
-    print(f"{'mode':>24} {'repeats equal':>14} {'max |dx| [m]':>13} {'us/step':>9}")
+    device = common.init_device(a.device)
+    size, *cells = a.cells[0]
+    print(f"device {common.describe(device)}, cells {size}, {a.steps} steps")
+    print(TABLE.header())
     for label, det, assembly in (("atomic", False, "atomic"),
                                  ("atomic + deterministic", True, "atomic"),
                                  ("gather", False, "gather")):
-        x1, t1 = run(a.device, cells, a.steps, det, assembly)
-        x2, t2 = run(a.device, cells, a.steps, det, assembly)
-        same = np.array_equal(x1, x2)
-        print(f"{label:>24} {str(same):>14} {np.abs(x1 - x2).max():>13.3e} "
-              f"{1e6 * min(t1, t2):>9.2f}")
+        x1, t1 = run(device, cells, a.steps, det, assembly)
+        x2, t2 = run(device, cells, a.steps, det, assembly)
+        print(TABLE.row(label, str(np.array_equal(x1, x2)), np.abs(x1 - x2).max(),
+                        1e6 * min(t1, t2)))
 
 
 if __name__ == "__main__":

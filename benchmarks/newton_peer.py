@@ -1,7 +1,8 @@
 """NVIDIA Newton as a speed peer: ``SolverSemiImplicit`` on our triangle mesh, elasticity only.
 
     .venv-newton/bin/python benchmarks/newton_peer.py [--device cpu] [--sizes 14x4,50x12,200x50]
-        [--steps 200] [--repeats 5] [--dt 1e-5] [--no-graph] [--json out/newton.json]
+        [--steps 200] [--repeats 5] [--min-seconds 0] [--dt 1e-5] [--no-graph]
+        [--json out/newton.json]
 
 Needs ``newton`` (written against 1.8.0) and warp_fvm importable (``PYTHONPATH=.``). The model is
 built from a warp_fvm scene: the same vertices (z = 0) and triangles, particle masses = our
@@ -17,18 +18,15 @@ StVK, and it works in float32 3D vectors: compare speed, not motion. One timed b
 column says which. Warm-up (compile, capture, first batch) excluded; median of ``repeats``.
 """
 
-import argparse
 import json
-import statistics
-import time
 
 import newton
 import numpy as np
 import warp as wp
 
-from warp_fvm import load_scene
+import common
 from warp_fvm.core.geometry import dual_geometry
-from warp_fvm.core.materials import lame
+from warp_fvm.io.scene_build import fixed_mask
 
 
 class NewtonBeam:
@@ -37,9 +35,7 @@ class NewtonBeam:
     def __init__(self, scene, device, use_graph=True):
         self.device = wp.get_device(device)
         mesh = scene.mesh
-        fixed = np.zeros(mesh.vertex_count, bool)
-        for side in scene.fixed:
-            fixed[mesh.side_vertices(side)] = True
+        fixed = fixed_mask(scene)
         mass = np.where(fixed, 0.0, scene.material.density * dual_geometry(mesh).dual_area)
         active = int(newton.ParticleFlags.ACTIVE)
         gravity = scene.gravity or (0.0, 0.0)
@@ -48,7 +44,7 @@ class NewtonBeam:
         builder.add_particles(pos=[(x, y, 0.0) for x, y in mesh.vertices.tolist()],
                               vel=[(0.0, 0.0, 0.0)] * n, mass=mass.tolist(), radius=[0.0] * n,
                               flags=[0 if f else active for f in fixed])
-        lam, mu = lame(scene.material.young, scene.material.poisson, scene.material.plane)
+        lam, mu = scene.material.lame()
         t = mesh.triangles
         m = mesh.triangle_count
         builder.add_triangles(t[:, 0], t[:, 1], t[:, 2], tri_ke=[mu] * m, tri_ka=[lam] * m,
@@ -90,53 +86,36 @@ class NewtonBeam:
         return self.state_0.particle_q.numpy()[:, :2].astype(np.float64)
 
 
-def benchmark_scene(nx, ny, dt=1e-5):
-    """The clamped beam of the benchmarks (gravity, left side fixed) on nx × ny cells."""
-    return load_scene("cantilever_gravity", [f"mesh.cells=[{nx},{ny}]", f"time.dt={dt}",
-                                             "time.duration=1000"])
-
-
-def measure(scene, device, steps, repeats, use_graph=True):
+def measure(scene, device, steps, repeats, use_graph=True, min_seconds=0.0):
     """(seconds per step [s], mode, final positions finite) for one scene."""
     beam = NewtonBeam(scene, device, use_graph)
-    beam.step(steps)  # warm-up: compiles and captures
-    wp.synchronize_device(beam.device)
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        beam.step(steps)
-        wp.synchronize_device(beam.device)
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times) / steps, beam.mode, bool(np.isfinite(beam.positions()).all())
+    batch = common.synced(lambda: beam.step(steps), beam.device)
+    per_step = common.time_batch(batch, repeats, min_seconds=min_seconds) / steps
+    return per_step, beam.mode, bool(np.isfinite(beam.positions()).all())
 
 
 def main():
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    p.add_argument("--device", default="cpu")
-    p.add_argument("--sizes", default="14x4,50x12,200x50")
-    p.add_argument("--steps", type=int, default=200)
-    p.add_argument("--repeats", type=int, default=5)
+    p = common.parser(__doc__)
+    common.add_timing(p, "14x4,50x12,200x50")
     p.add_argument("--dt", type=float, default=1e-5)
     p.add_argument("--no-graph", action="store_true")
     p.add_argument("--json", help="write the rows as JSON to this file")
     a = p.parse_args()
-    wp.config.log_level = wp.LOG_WARNING
-    wp.init()
-    device = wp.get_device(a.device)
+    device = common.init_device(a.device)
     steps = a.steps + a.steps % 2
-    print(f"newton {newton.__version__}, warp {wp.__version__}, device {device} ({device.name})")
-    print(f"{'cells':>10} {'triangles':>10} {'mode':>9} {'us/step':>10} {'steps/s':>12} "
-          f"{'tri-steps/s':>12}")
+    print(f"newton {newton.__version__}, warp {wp.__version__}, device {common.describe(device)}")
+    table = common.rate_table(("mode", 9, ""))
+    print(table.header())
     rows = []
-    for size in a.sizes.split(","):
-        nx, ny = (int(s) for s in size.split("x"))
-        scene = benchmark_scene(nx, ny, a.dt)
-        per_step, mode, finite = measure(scene, device, steps, a.repeats, not a.no_graph)
+    for size, nx, ny in a.sizes:
+        scene = common.benchmark_scene(nx, ny, "float32", a.dt)
+        per_step, mode, finite = measure(scene, device, steps, a.repeats, not a.no_graph,
+                                         a.min_seconds)
         tris = scene.mesh.triangle_count
         rows.append(dict(cells=size, triangles=tris, steps=steps, seconds_per_step=per_step,
                          mode=mode, finite=finite, newton=newton.__version__))
-        print(f"{size:>10} {tris:>10} {mode:>9} {per_step * 1e6:>10.2f} {1 / per_step:>12,.0f} "
-              f"{tris / per_step:>12.3g}" + ("" if finite else "  (non-finite state)"))
+        print(table.row(size, tris, mode, *common.rate_cells(per_step, tris))
+              + ("" if finite else "  (non-finite state)"))
     if a.json:
         with open(a.json, "w") as f:
             json.dump(rows, f, indent=1)

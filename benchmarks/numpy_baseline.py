@@ -1,7 +1,7 @@
 """The warp_fvm explicit step written with numpy alone: the peer "a user without Warp" would write.
 
     python benchmarks/numpy_baseline.py [--sizes 14x4,50x12,200x50] [--steps 200] [--repeats 5]
-        [--precision float32] [--dt 1e-5] [--device cpu]
+        [--min-seconds 0] [--precision float32] [--dt 1e-5] [--device cpu]
 
 The same scheme as warp_fvm (README, "The scheme"), vectorised over triangles and vertices:
 
@@ -21,14 +21,11 @@ step on cantilever beams (numpy runs on the host CPU; ``--device`` is accepted f
 command line and must be ``cpu``).
 """
 
-import argparse
-import statistics
-import time
-
 import numpy as np
 
-from warp_fvm import load_scene
+import common
 from warp_fvm.core.mesh import signed_areas
+from warp_fvm.io.scene_build import fixed_mask
 
 
 def lame(young, poisson, plane):
@@ -55,9 +52,7 @@ class NumpyFVM:
         self.gc = [np.ascontiguousarray(self.g[:, a, b]) for a in (0, 1) for b in (0, 1)]
         self.corner_index = np.ascontiguousarray(T.T).ravel()  # all i, then all j, then all k
         mass = scene.material.density * np.bincount(T.ravel(), np.repeat(area / 3, 3), self.n)
-        fixed = np.zeros(self.n, bool)
-        for side in scene.fixed:
-            fixed[mesh.side_vertices(side)] = True
+        fixed = fixed_mask(scene)
         self.inv_mass = np.where(fixed, 0.0, 1.0 / mass).astype(s)[:, None]
         gravity = np.asarray(scene.gravity or (0.0, 0.0))
         self.gravity = np.where(fixed[:, None], 0.0, gravity[None, :]).astype(s)
@@ -121,42 +116,26 @@ def run(scene, steps):
     return sim.x.astype(np.float64), sim.v.astype(np.float64)
 
 
-def benchmark_scene(nx, ny, precision="float32", dt=1e-5):
-    """The clamped beam of the benchmarks (gravity, left side fixed) on nx × ny cells."""
-    return load_scene("cantilever_gravity", [f"mesh.cells=[{nx},{ny}]", f'precision="{precision}"',
-                                             f"time.dt={dt}", "time.duration=1000"])
-
-
-def seconds_per_step(scene, steps, repeats):
+def seconds_per_step(scene, steps, repeats, min_seconds=0.0):
     """Median wall time of one step [s] over ``repeats`` batches of ``steps``, after a warm-up."""
     sim = NumpyFVM(scene)
-    sim.step(steps)
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        sim.step(steps)
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times) / steps
+    return common.time_batch(lambda: sim.step(steps), repeats, min_seconds=min_seconds) / steps
 
 
 def main():
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    p.add_argument("--device", default="cpu", choices=["cpu"])
-    p.add_argument("--sizes", default="14x4,50x12,200x50")
-    p.add_argument("--steps", type=int, default=200)
-    p.add_argument("--repeats", type=int, default=5)
+    p = common.parser(__doc__, device=["cpu"])
+    common.add_timing(p, "14x4,50x12,200x50")
     p.add_argument("--precision", default="float32")
     p.add_argument("--dt", type=float, default=1e-5)
     a = p.parse_args()
     print(f"numpy {np.__version__} on the host CPU, {a.precision}")
-    print(f"{'cells':>10} {'triangles':>10} {'us/step':>10} {'steps/s':>12} {'tri-steps/s':>12}")
-    for size in a.sizes.split(","):
-        nx, ny = (int(s) for s in size.split("x"))
-        scene = benchmark_scene(nx, ny, a.precision, a.dt)
-        per_step = seconds_per_step(scene, a.steps, a.repeats)
+    table = common.rate_table()
+    print(table.header())
+    for size, nx, ny in a.sizes:
+        scene = common.benchmark_scene(nx, ny, a.precision, a.dt)
+        per_step = seconds_per_step(scene, a.steps, a.repeats, a.min_seconds)
         tris = scene.mesh.triangle_count
-        print(f"{size:>10} {tris:>10} {per_step * 1e6:>10.2f} {1 / per_step:>12,.0f} "
-              f"{tris / per_step:>12.3g}")
+        print(table.row(size, tris, *common.rate_cells(per_step, tris)))
 
 
 if __name__ == "__main__":

@@ -9,34 +9,30 @@ RSS at the start and the end, its growth after the first 10% of the run, and the
 (max − min) over the first and the last 10% of the frames.
 """
 
-import argparse
-import csv
 import resource
 import time
 from pathlib import Path
 
 import numpy as np
 
+import common
+from warp_fvm import OutputOptions, RunControl, load_scene, run_scene
+
 
 def rss_mib() -> float:
+    """Resident memory of this process [MiB]."""
     with open("/proc/self/statm") as f:
         return int(f.read().split()[1]) * resource.getpagesize() / 2**20
 
 
 def main():
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p = common.parser(__doc__, csv="soak.csv")
     p.add_argument("--scene", default="cantilever_gravity")
     p.add_argument("--steps", type=int, default=1_000_000)
-    p.add_argument("--device", default="cpu")
     p.add_argument("--samples", type=int, default=50)
     p.add_argument("--usd", action="store_true")
-    p.add_argument("--csv", type=Path, default=Path("out/soak.csv"))
     a = p.parse_args()
-
-    from warp_fvm import OutputOptions, RunControl, load_scene, run_scene
-    from warp_fvm import quiet as quiet_warp
-
-    quiet_warp()
+    common.init_device(a.device)
     dt = load_scene(a.scene).time.dt
     scene = load_scene(a.scene, [f"time.duration={a.steps * dt!r}"])
     every = scene.time.output_every
@@ -68,12 +64,8 @@ def main():
     print(f"total-energy band: first 10% {np.ptp(totals[:tenth]):.4g} J, last 10% "
           f"{np.ptp(totals[-tenth:]):.4g} J (largest elastic energy "
           f"{series['elastic'].max():.4g} J)")
-    a.csv.parent.mkdir(parents=True, exist_ok=True)
-    with open(a.csv, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["step", "wall_s", "rss_mib"])
-        w.writerows(samples)
-    print(f"wrote {a.csv}")
+    rows = [dict(step=step, wall_s=wall, rss_mib=rss) for step, wall, rss in samples]
+    print(f"wrote {common.write_csv(a.csv, rows)}")
 
 
 if __name__ == "__main__":
