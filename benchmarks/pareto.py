@@ -29,7 +29,6 @@ Writes OUT/pareto.csv, OUT/pareto.json (reference checks), OUT/pareto.png and OU
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import math
@@ -38,6 +37,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+import common
 
 LENGTH, HEIGHT = 10.0, 1.0
 YOUNG, POISSON, DENSITY = 5.0e7, 0.3, 100.0
@@ -105,24 +106,19 @@ def choose_dt(target: float, explicit: bool, output: float = OUTPUT) -> tuple[fl
 def run_case(load: str, ny: int, method: str, dt: float, every: int, precision: str = "float64",
              device: str = "cpu", duration: float = DURATION) -> dict:
     """Run one candidate: probe displacement at every output frame, timed stepping."""
-    import warp as wp
-
     from warp_fvm import Simulation, SimulationFailure
 
     sc = make_scene(load, ny, method, dt, precision, every, duration)
     sim = Simulation(sc, device)
+    batch = common.synced(lambda: sim.step(every), sim.device)
     frames = max(1, round(sim.total_steps / every))
     times, u = [0.0], [(0.0, 0.0)]
     wall, timed_steps, failure = 0.0, 0, ""
     try:
         for k in range(frames):
-            if k == 0:  # warm-up frame: compilation and graph capture, not timed
-                sim.step(every)
-                wp.synchronize_device(sim.device)
-            else:
-                start = time.perf_counter()
-                sim.step(every)
-                wp.synchronize_device(sim.device)
+            start = time.perf_counter()
+            batch()
+            if k > 0:  # the first frame compiles and captures the graph: not timed
                 wall += time.perf_counter() - start
                 timed_steps += every
             frame = sim.diagnostics()
@@ -268,14 +264,6 @@ COLUMNS = ("load", "device", "method", "precision", "ny", "cells", "triangles", 
            "rms_error_m", "relative_error", "newton_per_step", "pareto", "failure")
 MARKERS = {"symplectic_euler": "o", "verlet": "s", "rk4": "^", "implicit_euler": "D",
            "implicit_midpoint": "v"}
-
-
-def write_csv(rows, path: Path):
-    with open(path, "w", newline="") as fh:
-        w = csv.DictWriter(fh, COLUMNS)
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: r[k] for k in COLUMNS})
 
 
 def read_results(out: Path) -> tuple[list[dict], dict]:
@@ -470,37 +458,28 @@ def machine(device: str) -> str:
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--device", default="cpu")
-    p.add_argument("--quick", action="store_true", help="fewer candidates (smoke test, < 2 min)")
-    p.add_argument("--out", default="docs")
+    p = common.parser(__doc__, quick="fewer candidates (smoke test, < 2 min)", out="docs")
     p.add_argument("--replot", action="store_true",
                    help="redraw pareto.png and pareto.md from OUT/pareto.csv and OUT/pareto.json")
     a = p.parse_args(argv)
-    from warp_fvm import quiet as quiet_warp
-
-    quiet_warp()
-    import warp as wp
-
-    wp.init()
-    out = Path(a.out)
+    common.init_device(a.device)
+    out = a.out
     out.mkdir(parents=True, exist_ok=True)
-    suffix = ""
     if a.replot:
         rows, notes = read_results(out)
         runtime = notes["runtime_s"]
-        write_csv(rows, out / f"pareto{suffix}.csv")  # with the front recomputed
+        common.write_csv(out / "pareto.csv", rows, COLUMNS)  # with the front recomputed
     else:
         start = time.perf_counter()
         rows, notes = study(a.device, a.quick)
         runtime = notes["runtime_s"] = time.perf_counter() - start
-        write_csv(rows, out / f"pareto{suffix}.csv")
-        (out / f"pareto{suffix}.json").write_text(json.dumps(notes, indent=1))
-    plot(rows, notes, out / f"pareto{suffix}.png", a.device)
+        common.write_csv(out / "pareto.csv", rows, COLUMNS)
+        (out / "pareto.json").write_text(json.dumps(notes, indent=1))
+    plot(rows, notes, out / "pareto.png", a.device)
     command = "python benchmarks/pareto.py" + (f" --device {a.device}" if a.device != "cpu"
                                                else "") + (" --quick" if a.quick else "") + \
-        (f" --out {a.out}" if a.out != "docs" else "")
-    write_md(rows, notes, out / f"pareto{suffix}.md", command, a.device, runtime, a.quick)
+        (f" --out {a.out}" if str(a.out) != "docs" else "")
+    write_md(rows, notes, out / "pareto.md", command, a.device, runtime, a.quick)
     print(f"wrote {out}/pareto.csv, pareto.png, pareto.md in {runtime:.0f} s")
 
 

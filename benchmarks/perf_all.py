@@ -9,20 +9,18 @@ bandwidth floor), determinism.py, sweep_rate.py and pareto.py (into ``<out>/pare
 ``--quick`` uses small sizes only (a smoke test of the pipeline, minutes on a CPU).
 """
 
-import argparse
 import subprocess
 import sys
 from pathlib import Path
+
+import common
 
 HERE = Path(__file__).resolve().parent
 
 
 def main():
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    p.add_argument("--device", default="cpu")
-    p.add_argument("--tag", default=None)
-    p.add_argument("--out", type=Path, default=HERE / "results")
-    p.add_argument("--quick", action="store_true")
+    p = common.parser(__doc__, quick="small sizes only (a smoke test)", out=HERE / "results")
+    p.add_argument("--tag", default=None, help="file name tag (default: the device kind)")
     a = p.parse_args()
     tag = a.tag or a.device.split(":")[0]
     gpu = not a.device.startswith("cpu")

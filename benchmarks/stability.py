@@ -14,13 +14,12 @@ and their probe-displacement error against a converged explicit reference is rep
 Writes docs/stability.csv, docs/stability_implicit.csv and docs/stability.png.
 """
 
-import argparse
-import csv
 import time
 from pathlib import Path
 
 import numpy as np
 
+import common
 from warp_fvm import Simulation, SimulationFailure, parse_scene
 from warp_fvm import quiet as quiet_warp
 from warp_fvm.core.stability import critical_dt
@@ -28,6 +27,11 @@ from warp_fvm.io.scene_build import scene_omega_max
 
 CELLS = ([7, 2], [14, 4], [28, 8], [56, 16])
 EXPLICIT = ("symplectic_euler", "verlet", "rk4")
+LIMITS = common.Table(("method", 17, ""), ("nu", 5, ""), ("cells", 8, ""), ("h [m]", 7, ".4f"),
+                      ("predicted", 10, ".4e"), ("measured", 10, ".4e"), ("ratio", 6, ".3f"))
+IMPLICIT = common.Table(("method", 17, ""), ("dt/limit", 8, ""), ("bounded", 8, ""),
+                        ("rms err [m]", 12, ".4e"), ("Newton/step", 11, ".2f"),
+                        ("wall [s]", 8, ".2f"))
 
 
 def scene(cells, poisson, method="symplectic_euler", dt=1e-3, steps=1000, every=100, **extra):
@@ -136,15 +140,13 @@ def plot(rows, out: Path):
 
 
 def main():
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p = common.parser(__doc__, device=False, out="docs")
     p.add_argument("--steps", type=int, default=3000)
-    p.add_argument("--out", type=Path, default=Path("docs"))
     a = p.parse_args()
     quiet_warp()
     a.out.mkdir(parents=True, exist_ok=True)
     rows = []
-    print(f"{'method':>17} {'nu':>5} {'cells':>8} {'h [m]':>7} {'predicted':>10} {'measured':>10}"
-          f" {'ratio':>6}")
+    print(LIMITS.header())
     for nu in (0.3, 0.45):
         for cells in CELLS:
             omega = scene_omega_max(scene(cells, nu))
@@ -154,25 +156,18 @@ def main():
                 rows.append(dict(method=m, poisson=nu, cells=f"{cells[0]}x{cells[1]}",
                                  h=3.0 / cells[0], omega_max=omega, predicted_dt=pred,
                                  measured_dt=meas, ratio=meas / pred))
-                print(f"{m:>17} {nu:>5} {rows[-1]['cells']:>8} {3.0 / cells[0]:>7.4f} "
-                      f"{pred:>10.4e} {meas:>10.4e} {meas / pred:>6.3f}", flush=True)
-    with open(a.out / "stability.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+                print(LIMITS.row(m, nu, rows[-1]["cells"], 3.0 / cells[0], pred, meas,
+                                 meas / pred), flush=True)
+    common.write_csv(a.out / "stability.csv", rows)
     plot(rows, a.out)
     imp = implicit_rows()
-    print(f"\n{'method':>17} {'dt/limit':>8} {'bounded':>8} {'rms err [m]':>12} {'Newton/step':>11}"
-          f" {'wall [s]':>8}")
+    print("\n" + IMPLICIT.header())
     for r in imp:
-        print(f"{r['method']:>17} {r['dt_over_explicit_limit']:>8} {str(r['bounded']):>8} "
-              f"{r['rms_probe_error']:>12.4e} {r['newton_per_step']:>11.2f} {r['wall_s']:>8.2f}"
-              f"  {r['failure']}")
+        print(IMPLICIT.row(r["method"], r["dt_over_explicit_limit"], str(r["bounded"]),
+                           r["rms_probe_error"], r["newton_per_step"], r["wall_s"])
+              + f"  {r['failure']}")
     print(f"(reference peak |probe uy| = {imp[0]['peak_reference']:.4f} m)")
-    with open(a.out / "stability_implicit.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(imp[0]))
-        w.writeheader()
-        w.writerows(imp)
+    common.write_csv(a.out / "stability_implicit.csv", imp)
     print(f"wrote {a.out}/stability.csv, stability_implicit.csv, stability.png")
 
 

@@ -9,18 +9,18 @@
    time in the `crush` scene, StVK (stops with an inverted triangle) and Neo-Hookean (completes).
 """
 
-import argparse
-from pathlib import Path
-
 import numpy as np
 import warp as wp
 
+import common
 from warp_fvm import Simulation, SimulationFailure, load_scene
 from warp_fvm import quiet as quiet_warp
 from warp_fvm.core.materials import lame, material_class
 
 
 def p11(model: str, a: np.ndarray, lam: float, mu: float) -> np.ndarray:
+    """P₁₁ [Pa] at F = diag(a, 1) for each stretch a, from the law's own ``pk1`` (float64, CPU);
+    lam, mu: Lamé parameters [Pa]."""
     law = material_class(model).funcs(wp.float64)
     mat22d = wp.types.matrix((2, 2), wp.float64)
 
@@ -38,6 +38,9 @@ def p11(model: str, a: np.ndarray, lam: float, mu: float) -> np.ndarray:
 
 
 def crush_history(model: str):
+    """The ``crush`` scene with material ``model``: output times t [s], the mean magnitude of the
+    elastic force on the free vertices [N] at each, and the SimulationFailure (None if it ran
+    to the end)."""
     sim = Simulation(load_scene("crush", [f'material.model="{model}"']), "cpu")
     free = ~sim.model.fixed_mask
     t, force, failed = [0.0], [0.0], None
@@ -54,8 +57,7 @@ def crush_history(model: str):
 
 
 def main():
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    p.add_argument("--out", type=Path, default=Path("docs"))
+    p = common.parser(__doc__, device=False, out="docs")
     a = p.parse_args()
     quiet_warp()
     import matplotlib

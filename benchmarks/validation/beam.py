@@ -44,9 +44,8 @@ Writes ``beam.csv`` and ``beam.png`` into --out and prints the table.
 
 from __future__ import annotations
 
-import argparse
-import csv
 import functools
+import sys
 import time
 from pathlib import Path
 
@@ -54,7 +53,10 @@ import numpy as np
 
 from warp_fvm.core.stability import critical_dt
 from warp_fvm.io.scene_build import scene_omega_max
-from warp_fvm import OutputOptions, RunControl, Simulation, parse_scene, run_scene
+from warp_fvm import OutputOptions, RunControl, Simulation, parse_scene, quiet, run_scene
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/, for common.py
+import common  # noqa: E402
 
 LENGTH, HEIGHT, YOUNG, POISSON, DENSITY, TRACTION = 10.0, 0.5, 1.0e5, 0.3, 100.0, -1.0
 KAPPA, BETA1 = 5.0 / 6.0, 1.875104068711961
@@ -248,13 +250,9 @@ def plot(rows, th, limits, path):
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    p.add_argument("--quick", action="store_true", help="coarse meshes only (about a minute)")
-    p.add_argument("--out", default="docs", help="folder for beam.csv and beam.png")
-    args = p.parse_args(argv)
-    from warp_fvm import quiet as quiet_warp
-
-    quiet_warp()
+    args = common.parser(__doc__, device=False, quick="coarse meshes only (about a minute)",
+                         out="docs").parse_args(argv)
+    quiet()
     th = theory()
     f_fe = timoshenko_fe_frequency()
     print(f"theory: δ_EB = δ_A = {th['delta_eb']:.6g} m, δ_T = {th['delta_t']:.6g} m, "
@@ -290,12 +288,9 @@ def main(argv=None):
             print(f"{model}: mesh limit (Richardson in 1/n_y², alternate n_y = {ny}): "
                   f"δ∞/δ_T − 1 = {100 * (d / th['delta_t'] - 1):+.2f} %, "
                   f"f∞/f_T − 1 = {100 * (f / th['f_t'] - 1):+.2f} %")
-    out = Path(args.out)
+    out = args.out
     out.mkdir(parents=True, exist_ok=True)
-    with open(out / "beam.csv", "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    common.write_csv(out / "beam.csv", rows)
     plot(rows, th, limits, out / "beam.png")
     print(f"wrote {out / 'beam.csv'}, {out / 'beam.png'}")
     return rows

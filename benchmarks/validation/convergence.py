@@ -35,15 +35,17 @@ Writes ``convergence.csv`` and ``convergence.png`` into --out and prints the tab
 
 from __future__ import annotations
 
-import argparse
-import csv
+import sys
 from pathlib import Path
 
 import numpy as np
 
 from warp_fvm.core.stability import critical_dt
 from warp_fvm.io.scene_build import scene_omega_max
-from warp_fvm import Simulation, load_scene, parse_scene
+from warp_fvm import Simulation, load_scene, parse_scene, quiet
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/, for common.py
+import common  # noqa: E402
 
 YOUNG, POISSON, DENSITY = 1.0e5, 0.3, 100.0
 PROBLEMS = {
@@ -179,13 +181,9 @@ def plot(space: dict, times: list[dict], path):
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    p.add_argument("--quick", action="store_true", help="fewer refinements (seconds)")
-    p.add_argument("--out", default="docs", help="folder for convergence.csv and .png")
-    args = p.parse_args(argv)
-    from warp_fvm import quiet as quiet_warp
-
-    quiet_warp()
+    args = common.parser(__doc__, device=False, quick="fewer refinements (seconds)",
+                         out="docs").parse_args(argv)
+    quiet()
     levels = QUICK_LEVELS if args.quick else SPACE_LEVELS
     space = {}
     for problem in PROBLEMS:
@@ -203,14 +201,11 @@ def main(argv=None):
         print(f"{r['dt']:10.3e} {r['probe_uy']:14.9g} {r['error']:10.3e} {r['order']:6.2f}")
     dt = [r["dt"] for r in times]
     print(f"fitted slope in time: {fitted_slope(dt, [r['error'] for r in times]):.3f}")
-    out = Path(args.out)
+    out = args.out
     out.mkdir(parents=True, exist_ok=True)
     rows = [r for rs in space.values() for r in rs] + times
     fields = ["study", "n", "h", "dt", "steps", "probe_uy", "reference", "error", "order"]
-    with open(out / "convergence.csv", "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=fields)
-        writer.writeheader()
-        writer.writerows(rows)
+    common.write_csv(out / "convergence.csv", rows, fields)
     plot(space, times, out / "convergence.png")
     print(f"wrote {out / 'convergence.csv'}, {out / 'convergence.png'}")
     return space, times

@@ -25,13 +25,15 @@ and ``energy.csv`` into --out and prints the table.
 
 from __future__ import annotations
 
-import argparse
-import csv
+import sys
 from pathlib import Path
 
 import numpy as np
 
-from warp_fvm import Simulation, load_scene
+from warp_fvm import Simulation, load_scene, quiet
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/, for common.py
+import common  # noqa: E402
 
 SCENES = {"free_compressed": 0.0, "traction_release": 0.25}  # scene: start of the window [s]
 RELEASE = 0.2  # traction_release: the traction stops here [s]
@@ -177,14 +179,10 @@ def plot_fluctuation(rows, slopes, path: Path):
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    p.add_argument("--quick", action="store_true", help="fewer refinements")
-    p.add_argument("--out", default="docs", help="folder for the PNGs and energy.csv")
-    args = p.parse_args(argv)
-    from warp_fvm import quiet as quiet_warp
-
-    quiet_warp()
-    out = Path(args.out)
+    args = common.parser(__doc__, device=False, quick="fewer refinements",
+                         out="docs").parse_args(argv)
+    quiet()
+    out = args.out
     out.mkdir(parents=True, exist_ok=True)
     rows, slopes = study(args.quick)
     print(f"{'scene':17} {'model':11} {'series':6} {'cells':>7} {'dt [s]':>9} "
@@ -196,10 +194,7 @@ def main(argv=None):
     for (name, model, series), s in slopes.items():
         text = f"{s:.2f}" if np.isfinite(s) else "none: triangles invert (min det F <= 0)"
         print(f"fitted slope, {name}, {model}, {what[series]}: {text}")
-    with open(out / "energy.csv", "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    common.write_csv(out / "energy.csv", rows)
     for name in SCENES:
         plot_energies(name, out / f"energy_{name}.png")
     plot_fluctuation(rows, slopes, out / "energy_fluctuation.png")
