@@ -4,8 +4,10 @@
         [--samples 50] [--usd] [--csv out/soak.csv]
 
 The run writes series.csv at every output frame (and the USD stage with --usd, which grows by
-design: it holds every frame). The process's resident memory is sampled --samples times. Prints
-RSS at the start and the end, its growth after the first 10% of the run, and the total-energy band
+design: it holds every frame), but no energy plot (drawing it imports matplotlib after the last
+frame, which would count as growth). The process's resident memory [MiB] is sampled --samples
+times, with the wall time [s] since the start (model build and compilation included). Prints RSS
+at the start and the end, its growth after the first 10% of the run, and the total-energy band
 (max − min) over the first and the last 10% of the frames.
 """
 
@@ -49,9 +51,9 @@ def main():
         return False
 
     out = Path("out") / "soak"
-    result = run_scene(scene, a.device, out, outputs=OutputOptions(usd=a.usd),
+    result = run_scene(scene, a.device, out, outputs=OutputOptions(usd=a.usd, plot=False),
                        control=RunControl(should_stop=sample, keep_frames=False))
-    samples.append((result.steps, result.wall_time, rss_mib()))
+    samples.append((result.steps, time.perf_counter() - start, rss_mib()))
     series = np.genfromtxt(out / "series.csv", delimiter=",", names=True)
     totals = series["total"]
     tenth = max(1, len(totals) // 10)
