@@ -142,12 +142,12 @@ def parse_sizes(text: str) -> list[tuple[str, int, int]]:
 
 
 def parser(doc: str, *, device: bool | list = True, quick: str | None = None,
-           out: Path | None = None, csv: str | None = None) -> argparse.ArgumentParser:
+           out: Path | None = None, csv_file: str | None = None) -> argparse.ArgumentParser:
     """A script's parser, its help the module docstring ``doc``, with the options that repeat:
 
     device: ``--device`` (default cpu; a list restricts the choices); quick: the help of a
-    ``--quick`` flag; out: the default of an ``--out`` folder; csv: the file name of a ``--csv``
-    table under ``out/``."""
+    ``--quick`` flag; out: the default of an ``--out`` folder; csv_file: the default file name
+    of a ``--csv`` table, under ``out/``."""
     p = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawTextHelpFormatter)
     if device:
         p.add_argument("--device", default="cpu", help="Warp device (cpu, cuda, cuda:1, ...)",
@@ -156,8 +156,8 @@ def parser(doc: str, *, device: bool | list = True, quick: str | None = None,
         p.add_argument("--quick", action="store_true", help=quick)
     if out is not None:
         p.add_argument("--out", type=Path, default=Path(out), help="output folder")
-    if csv:
-        p.add_argument("--csv", type=Path, default=Path("out") / csv, help="table as CSV")
+    if csv_file:
+        p.add_argument("--csv", type=Path, default=Path("out") / csv_file, help="table as CSV")
     return p
 
 

@@ -138,7 +138,7 @@ TABLE = common.Table(("cells", 9, ""), ("triangles", 9, ""), ("steps", 5, ""), (
 
 
 def main():
-    p = common.parser(__doc__, csv="compare.csv")
+    p = common.parser(__doc__, csv_file="compare.csv")
     common.add_timing(p, "14x4,50x12,100x25,200x50,400x250", steps=None)
     p.add_argument("--precision", default="float32", choices=["float32", "float64"])
     p.add_argument("--dt", type=float, default=1e-5)

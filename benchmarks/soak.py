@@ -28,7 +28,7 @@ def rss_mib() -> float:
 
 
 def main():
-    p = common.parser(__doc__, csv="soak.csv")
+    p = common.parser(__doc__, csv_file="soak.csv")
     p.add_argument("--scene", default="cantilever_gravity")
     p.add_argument("--steps", type=int, default=1_000_000)
     p.add_argument("--samples", type=int, default=50)

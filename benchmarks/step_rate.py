@@ -24,7 +24,7 @@ def measure(device, nx, ny, steps, repeats, precision, assembly="atomic", min_se
 
 
 def main():
-    p = common.parser(__doc__, csv="step_rate.csv")
+    p = common.parser(__doc__, csv_file="step_rate.csv")
     common.add_timing(p, "14x4,50x12,100x25,200x50")
     p.add_argument("--precision", default="float32")
     p.add_argument("--assembly", default="atomic", choices=("atomic", "gather"))

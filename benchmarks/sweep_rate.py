@@ -37,7 +37,7 @@ def timed(sims, device, steps, repeats, min_seconds):
 
 
 def main():
-    p = common.parser(__doc__, csv="sweep_rate.csv")
+    p = common.parser(__doc__, csv_file="sweep_rate.csv")
     common.add_timing(p, "14x4,50x12", repeats=3)
     p.add_argument("--ks", default="1,4,16,64")
     p.add_argument("--precision", default="float32")

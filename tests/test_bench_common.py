@@ -39,5 +39,5 @@ def test_write_csv_and_sizes(tmp_path):
     common.write_csv(path, rows, ("c", "a"))
     assert path.read_text().splitlines() == ["c,a", "0.5,1", "1.5,2"]
     assert common.parse_sizes("14x4,50x12") == [("14x4", 14, 4), ("50x12", 50, 12)]
-    a = common.parser("doc", csv="x.csv").parse_args(["--device", "cuda"])
+    a = common.parser("doc", csv_file="x.csv").parse_args(["--device", "cuda"])
     assert a.device == "cuda" and a.csv.name == "x.csv"
