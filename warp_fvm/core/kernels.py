@@ -47,6 +47,7 @@ def make_kernels(precision: Precision, material: type[Material], batched: bool =
     S, C = precision.state, precision.compute
     vec2, mat22 = wp.types.vector(2, S), wp.types.matrix((2, 2), S)
     vec2c, mat22c = wp.types.vector(2, C), wp.types.matrix((2, 2), C)
+    vec2a = wp.types.vector(2, precision.accumulator)
     law = material.funcs(C)
 
     @wp.struct
@@ -90,7 +91,7 @@ def make_kernels(precision: Precision, material: type[Material], batched: bool =
 
         x: wp.array(dtype=vec2)  # positions [m], shape [vertex_count]
         v: wp.array(dtype=vec2)  # velocities [m/s], shape [vertex_count]
-        f: wp.array(dtype=vec2c)  # elastic force accumulator [N], zero between steps
+        f: wp.array(dtype=vec2a)  # elastic force accumulator [N], zero between steps
         f_ext: wp.array(dtype=vec2)  # traction force at the state's time [N] ([1] if none)
         a: wp.array(dtype=vec2)  # acceleration at the state's time (verlet) [m/s²], or [1]
         clock: wp.array(dtype=wp.int32)  # steps taken, shape [1]
@@ -145,7 +146,7 @@ def make_kernels(precision: Precision, material: type[Material], batched: bool =
         return mat22c(D) @ e.dm_inv[tid]
 
     @wp.kernel(module="unique", module_options=options)
-    def elastic_forces(e: Elements, x: wp.array(dtype=vec2), f: wp.array(dtype=vec2c)):
+    def elastic_forces(e: Elements, x: wp.array(dtype=vec2), f: wp.array(dtype=vec2a)):
         """f_j += P g_j, f_k += P g_k, f_i += −(P g_j + P g_k), accumulated atomically."""
         tid = wp.tid()
         t = e.tri[tid]
@@ -153,9 +154,9 @@ def make_kernels(precision: Precision, material: type[Material], batched: bool =
         g = e.corner[tid]
         fj = P @ g[0]
         fk = P @ g[1]
-        wp.atomic_add(f, t[0], -(fj + fk))
-        wp.atomic_add(f, t[1], fj)
-        wp.atomic_add(f, t[2], fk)
+        wp.atomic_add(f, t[0], vec2a(-(fj + fk)))
+        wp.atomic_add(f, t[1], vec2a(fj))
+        wp.atomic_add(f, t[2], vec2a(fk))
 
     @wp.func
     def traction_at(loads: Loads, j: int, t: S):
@@ -210,7 +211,7 @@ def make_kernels(precision: Precision, material: type[Material], batched: bool =
 
     return SimpleNamespace(
         precision=precision, material=material, batched=batched, deterministic=deterministic,
-        S=S, C=C, vec2=vec2, mat22=mat22, vec2c=vec2c, mat22c=mat22c, law=law,
+        S=S, C=C, vec2=vec2, mat22=mat22, vec2c=vec2c, mat22c=mat22c, vec2a=vec2a, law=law,
         Elements=Elements, Nodes=Nodes, Loads=Loads, StateArrays=StateArrays,
         ControlArrays=ControlArrays, lame_lam=lame_lam, lame_mu=lame_mu,
         element_slot=element_slot, node_slot=node_slot,

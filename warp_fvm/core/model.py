@@ -184,7 +184,7 @@ class Model:
         n = self.vertex_count
         state = State(x=self._array(np.asarray(x, dtype=s), k.vec2),
                       v=self._array(np.asarray(v, dtype=s), k.vec2),
-                      f=wp.zeros(n, dtype=k.vec2c, device=self.device),
+                      f=wp.zeros(n, dtype=k.vec2a, device=self.device),
                       f_ext=wp.zeros(n if self.loaded_count else 1, dtype=k.vec2,
                                      device=self.device),
                       a=wp.zeros(1, dtype=k.vec2, device=self.device),
@@ -218,7 +218,7 @@ class Model:
         k = self.k
         if not isinstance(x, wp.array):
             x = self._array(np.asarray(x, dtype=self.precision.state_np), k.vec2)
-        f = wp.zeros(self.vertex_count, dtype=k.vec2c, device=self.device)
+        f = wp.zeros(self.vertex_count, dtype=k.vec2a, device=self.device)
         wp.launch(k.elastic_forces, self.triangle_count, inputs=[self.elements, x, f],
                   device=self.device)
         return f.numpy().astype(np.float64)

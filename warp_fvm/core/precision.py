@@ -2,7 +2,9 @@
 
 ``state``: positions x, velocities v, masses, traction loads and the time update
 (v ← v + Δt a, x ← x + Δt v); ``compute``: the per-triangle rest data (D0⁻¹, corner vectors,
-areas), F, P, Ψ and the nodal force accumulator. ``float32`` and ``float64`` use one scalar for
+areas), F, P, Ψ and the nodal forces; ``accumulate``: the atomically summed nodal force array
+(``compute`` unless given: a float64 accumulator under float32 element work measured no
+better, ``benchmarks/precision.py``). ``float32`` and ``float64`` use one scalar for
 both; ``mixed`` keeps the state in float64 and computes the element work in float32 (the edge
 vectors x_j − x_i are formed in float64 before the cast, so F loses nothing to the absolute
 size of the coordinates).
@@ -23,6 +25,12 @@ class Precision:
     name: str
     state: type
     compute: type
+    accumulate: type | None = None  # the nodal force accumulator (default: ``compute``)
+
+    @property
+    def accumulator(self) -> type:
+        """Warp scalar of the nodal force accumulator ``State.f``."""
+        return self.accumulate or self.compute
 
     @property
     def state_np(self) -> type:

@@ -86,7 +86,7 @@ def make_explicit_kernels(precision, material, batched: bool = False,
         v_new = (s_in.v[i] + dt * (w * force + gravity)) / (S(1.0) + dt * nodes.damping)
         s_out.x[i] = s_in.x[i] + dt * v_new
         s_out.v[i] = v_new
-        s_in.f[i] = k.vec2c()
+        s_in.f[i] = k.vec2a()
         control_work(nodes, control, i, dt, v_new)
         begin(s_in, s_out, i)
 
@@ -95,7 +95,7 @@ def make_explicit_kernels(precision, material, batched: bool = False,
         """a = a(x, v, t) of the state (its f holds the elastic force of x); f ← 0."""
         i = wp.tid()
         s.a[i] = acceleration(nodes, i, applied(loads, control, s, i), s.v[i])
-        s.f[i] = k.vec2c()
+        s.f[i] = k.vec2a()
 
     @wp.kernel(module="unique", module_options=options)
     def verlet_drift(nodes: Nodes, control: ControlArrays, dt: S, s_in: StateArrays,
@@ -116,7 +116,7 @@ def make_explicit_kernels(precision, material, batched: bool = False,
         a = acceleration(nodes, i, applied(loads, control, s, i), vh)
         s.a[i] = a
         s.v[i] = vh + half * dt * a
-        s.f[i] = k.vec2c()
+        s.f[i] = k.vec2a()
         if loads.active != 0:
             fe = s.f_ext[i]
             if fe[0] != S(0.0) or fe[1] != S(0.0):
@@ -126,7 +126,7 @@ def make_explicit_kernels(precision, material, batched: bool = False,
     @wp.kernel(module="unique", module_options=options)
     def rk4_stage(nodes: Nodes, control: ControlArrays, dt: S, weight: S, next_coef: S,
                   last: int, s_in: StateArrays, pv: wp.array(dtype=vec2),
-                  xs: wp.array(dtype=vec2), vs: wp.array(dtype=vec2), f: wp.array(dtype=k.vec2c),
+                  xs: wp.array(dtype=vec2), vs: wp.array(dtype=vec2), f: wp.array(dtype=k.vec2a),
                   f_ext: wp.array(dtype=vec2), traction: int, xa: wp.array(dtype=vec2),
                   va: wp.array(dtype=vec2), s_out: StateArrays):
         """k = (v_s, a(x_s, v_s, t_s)) at the stage point (velocity pv) with its forces f, f_ext;
@@ -141,7 +141,7 @@ def make_explicit_kernels(precision, material, batched: bool = False,
             force = force + control.force[i]
         kx = pv[i]
         kv = acceleration(nodes, i, force, kx)
-        f[i] = k.vec2c()
+        f[i] = k.vec2a()
         sx = xa[i] + weight * kx
         sv = va[i] + weight * kv
         slot = k.node_slot(nodes, i)

@@ -87,7 +87,7 @@ def make_implicit_kernels(precision, material, batched: bool = False,
     @wp.kernel(module="unique")
     def residual(nodes: Nodes, loads: Loads, control: ControlArrays, alpha: S, beta: S,
                  x: wp.array(dtype=vec2), xn: wp.array(dtype=vec2), vn: wp.array(dtype=vec2),
-                 f: wp.array(dtype=k.vec2c), f_ext: wp.array(dtype=vec2),
+                 f: wp.array(dtype=k.vec2a), f_ext: wp.array(dtype=vec2),
                  r: wp.array(dtype=vec2), size: wp.array(dtype=S)):
         """r = −g = F(x_θ) − α M (x − x_n) + β M v_n on free vertices, 0 on fixed ones;
         size = |F| + |α M (x − x_n)| + |β M v_n|, the scale that r is small against."""
