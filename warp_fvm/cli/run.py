@@ -119,6 +119,9 @@ def cmd_run(args) -> int:
     if args.assembly == "gather" and scene.integrator.method != "symplectic_euler":
         raise SceneError(f"is implemented for symplectic_euler only, not "
                          f"{scene.integrator.method}", "--assembly", None, "gather")
+    if args.assembly == "gather" and scene.scheme != "triangle":
+        raise SceneError(f"is implemented for the triangle scheme only, not scheme.strain = "
+                         f"{scene.scheme}", "--assembly", None, "gather")
     device = select_device(args.device)
     out = args.out if args.out is not None else Path("out") / scene.name
     progress = None if args.quiet else Progress()

@@ -22,6 +22,8 @@ from .materials import Material
 from .mesh import TriMesh
 from .precision import Precision, get_precision
 
+SCHEMES = ("triangle", "edge")
+
 
 @dataclass(frozen=True)
 class TractionLoad:
@@ -53,16 +55,22 @@ class ModelBuilder:
     material: a ``Material`` object (``StVK(young=…, poisson=…, density=…)``, …);
     precision: ``"float32"``, ``"mixed"`` or ``"float64"`` (``precision.py``);
     gravity: acceleration [m/s²] as (g_x, g_y), or None for none; damping: mass-proportional
-    viscous coefficient c [1/s] (force −c M v), 0 for none.
+    viscous coefficient c [1/s] (force −c M v), 0 for none; scheme: the strain of the elastic
+    force, ``"triangle"`` (the seed's: F constant per triangle) or ``"edge"`` (F smoothed over
+    each edge's domain, ``edges.py``: far less locking in bending).
     """
 
     def __init__(self, mesh: TriMesh, material: Material, *, precision: str | Precision =
-                 "mixed", gravity: tuple[float, float] | None = None, damping: float = 0.0):
+                 "mixed", gravity: tuple[float, float] | None = None, damping: float = 0.0,
+                 scheme: str = "triangle"):
         if not isinstance(mesh, TriMesh):
             raise TypeError(f"mesh must be a TriMesh, got {type(mesh).__name__}")
         if not isinstance(material, Material):
             raise TypeError(f"material must be a Material object, got {type(material).__name__}")
         self.precision = get_precision(precision)
+        if scheme not in SCHEMES:
+            raise ValueError(f"scheme must be one of {SCHEMES}, got {scheme!r}")
+        self.scheme = scheme
         self.gravity = None if gravity is None else _pair("gravity", gravity)
         self.damping = 0.0
         self.set_damping(damping)
@@ -127,6 +135,7 @@ class ModelBuilder:
         for name, a, b in (("precision", self.precision, other.precision),
                            ("gravity", self.gravity, other.gravity),
                            ("damping", self.damping, other.damping),
+                           ("scheme", self.scheme, other.scheme),
                            ("material law", type(self._own.material),
                             type(other._own.material))):
             if a != b:

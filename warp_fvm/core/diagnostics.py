@@ -8,7 +8,8 @@ For a state (x, v) with x0 the positions at t = 0 (all sums float64):
     min det F = min_e det F^e
 
 plus Ψ and det F per triangle (kept for the writers). In a model of several variants each sum
-and the minimum are accumulated in the slot of the triangle's or vertex's variant.
+and the minimum are accumulated in the slot of the triangle's or vertex's variant. The edge
+scheme's kernel is ``edge_kernels.edge_diagnostics`` (U = Σ_k A_k Ψ(F_k)).
 """
 
 
@@ -107,9 +108,14 @@ class Reductions:
         m, dev = self.model, self.model.device
         self.sums.zero_()
         self.min_det.fill_(np.inf)
-        wp.launch(self.kernels.element_diagnostics, m.triangle_count,
-                  inputs=[m.elements, state.x, self.energy_density, self.det_f, self.sums,
-                          self.min_det], device=dev)
+        if m.edges is None:
+            wp.launch(self.kernels.element_diagnostics, m.triangle_count,
+                      inputs=[m.elements, state.x, self.energy_density, self.det_f, self.sums,
+                              self.min_det], device=dev)
+        else:  # edge scheme: energy of the smoothed F_k, min det over F_t and F_k
+            wp.launch(m.ek.edge_diagnostics, m.triangle_count,
+                      inputs=[m.elements, m.edges, state.x, self.energy_density, self.det_f,
+                              self.sums, self.min_det], device=dev)
         wp.launch(self.kernels.node_diagnostics, m.vertex_count,
                   inputs=[m.nodes, state.x, state.v, x0, self.sums], device=dev)
         sums = self.sums.numpy().reshape(-1, 3)

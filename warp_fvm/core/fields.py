@@ -1,6 +1,8 @@
 """Per-triangle fields of a state, evaluated on the device with the model's own material law.
 
-For each triangle (F = D D0⁻¹ as in the force kernel):
+For each triangle (F = D D0⁻¹ as in the force kernel; in the edge scheme F, Ψ, P, σ and σ_zz are
+the means over the triangle's three edges of the smoothed F_k and its law, det F the triangle's
+own):
 
     F, Ψ(F) [J/m²], P(F) [Pa], det F,
     Cauchy stress σ = P Fᵀ / det F in the plane, and out of plane (``material.plane``):
@@ -92,8 +94,12 @@ def eval_fields(model, state_or_x) -> Fields:
         x = wp.array(np.asarray(x, dtype=model.precision.state_np), dtype=k.vec2, device=dev)
     out = [wp.zeros(T, dtype=t, device=dev) for t in (k.mat22c, k.C, k.mat22c, k.mat22c, k.C,
                                                       k.C)]
-    wp.launch(_field_kernel(model.precision, model.law, k.batched), T,
-              inputs=[model.elements, x, *out], device=dev)
+    if model.edges is None:
+        wp.launch(_field_kernel(model.precision, model.law, k.batched), T,
+                  inputs=[model.elements, x, *out], device=dev)
+    else:  # per triangle: means over its edges (edge_kernels.edge_fields)
+        wp.launch(model.ek.edge_fields, T, inputs=[model.elements, model.edges, x, *out],
+                  device=dev)
     F, psi, P, sigma, szz, J = (a.numpy().astype(np.float64) for a in out)
     cauchy = np.zeros((T, 3, 3))
     cauchy[:, :2, :2] = sigma

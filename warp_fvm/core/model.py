@@ -40,6 +40,7 @@ class Model:
         self.meshes = [p.mesh for p in parts]
         self.mesh = self.meshes[0]
         self.gravity, self.damping = builder.gravity, builder.damping
+        self.scheme = builder.scheme
         self.tractions = [list(p.tractions) for p in parts]
         self.variant_count = len(parts)
         self.deterministic = deterministic
@@ -72,6 +73,9 @@ class Model:
         self.initial_velocities[self.fixed_mask] = 0.0
         self.traction_entries = self._traction_entries()
         self.elements, self.nodes, self.loads = self._elements(), self._nodes(), self._loads()
+        self.edge_geometry = self.edges = self.ek = None
+        if self.scheme == "edge":
+            self._edges()
 
     # -- host data -----------------------------------------------------------------------------
     def _initial(self, given, default: np.ndarray) -> np.ndarray:
@@ -170,6 +174,35 @@ class Model:
         loads.active = wp.int32(1 if len(loaded) else 0)
         return loads
 
+    def _edges(self) -> None:
+        from .edge_kernels import make_edge_kernels
+        from .edges import edge_geometry
+
+        eg = self.edge_geometry = edge_geometry(self.triangles, self.geometry)
+        self.ek = make_edge_kernels(self.precision, self.law, self.k.batched, self.deterministic)
+        c = self.precision.compute_np
+        ed = self.ek.Edges()
+        ed.vertex = self._array(eg.vertices, wp.vec4i)
+        ed.grad = self._array(eg.grad[:, 1:, :].astype(c), self.ek.mat32c)  # rows b_b, b_c, b_d
+        ed.area = self._array(eg.area.astype(c), self.k.C)
+        ed.triangle = self._array(eg.triangle, wp.int32)
+        ed.triangle_edges = self._array(eg.triangle_edges, wp.vec3i)
+        self.edges = ed
+
+    @property
+    def force_count(self) -> int:
+        """Threads of the elastic force kernel: triangles, or edges for the edge scheme."""
+        return self.triangle_count if self.edges is None else self.edge_geometry.edge_count
+
+    def launch_forces(self, x, f) -> None:
+        """Accumulate the elastic forces of positions x (device array) into f (``State.f``)."""
+        if self.edges is None:
+            wp.launch(self.k.elastic_forces, self.triangle_count, inputs=[self.elements, x, f],
+                      device=self.device)
+        else:
+            wp.launch(self.ek.edge_forces, self.force_count,
+                      inputs=[self.elements, self.edges, x, f], device=self.device)
+
     @property
     def loaded_count(self) -> int:
         """Number of vertices that carry traction entries."""
@@ -219,8 +252,7 @@ class Model:
         if not isinstance(x, wp.array):
             x = self._array(np.asarray(x, dtype=self.precision.state_np), k.vec2)
         f = wp.zeros(self.vertex_count, dtype=k.vec2a, device=self.device)
-        wp.launch(k.elastic_forces, self.triangle_count, inputs=[self.elements, x, f],
-                  device=self.device)
+        self.launch_forces(x, f)
         return f.numpy().astype(np.float64)
 
     def force_noise(self, length: float) -> float:
@@ -242,7 +274,8 @@ class Model:
         """Largest eigenfrequency of M⁻¹K at rest over the free vertices of each variant
         [rad/s] (``stability.mesh_omega_max``)."""
         return [stability.mesh_omega_max(mesh, material,
-                                         self.fixed_mask[self.variant_slices(i)[0]])
+                                         self.fixed_mask[self.variant_slices(i)[0]],
+                                         self.scheme)
                 for i, (mesh, material) in enumerate(zip(self.meshes, self.materials))]
 
     @property

@@ -38,15 +38,21 @@ class RoundOff:
 
 
 def diagonal_stiffness(model) -> np.ndarray:
-    """K_ii,dd [N/m] at rest, shape [vertex_count, 2] (module docstring)."""
-    g = model.geometry.corner  # [T, 3, 2]
-    area = model.geometry.triangle_area[:, None]
-    lam, mu = model.lam_e[:, None], model.mu_e[:, None]
-    k = ((lam + mu)[:, :, None] * g**2 + (mu * np.sum(g**2, axis=2))[:, :, None]) / \
-        area[:, :, None]
+    """K_ii,dd [N/m] at rest, shape [vertex_count, 2] (module docstring; in the edge scheme
+    Σ_k A_k ((λ + μ) b_q,d² + μ |b_q|²) over the edges of vertex q)."""
+    if model.edge_geometry is None:
+        area = model.geometry.triangle_area
+        grad = -model.geometry.corner / area[:, None, None]  # ∇N = −g / A, [T, 3, 2]
+        lam, mu, vertices = model.lam_e, model.mu_e, model.triangles
+    else:
+        eg = model.edge_geometry
+        area, grad, vertices = eg.area, eg.grad, eg.vertices
+        lam, mu = model.lam_e[eg.triangle], model.mu_e[eg.triangle]
+    k = area[:, None, None] * ((lam + mu)[:, None, None] * grad**2 +
+                               (mu[:, None] * np.sum(grad**2, axis=2))[:, :, None])
     out = np.zeros((model.vertex_count, 2))
     for d in range(2):
-        out[:, d] = np.bincount(model.triangles.ravel(), k[:, :, d].ravel(), model.vertex_count)
+        out[:, d] = np.bincount(vertices.ravel(), k[:, :, d].ravel(), model.vertex_count)
     return out
 
 

@@ -39,14 +39,23 @@ def stiffness_apply(geometry: DualGeometry, triangles: np.ndarray, lam: float, m
 def omega_max(geometry: DualGeometry, triangles: np.ndarray, lam: float, mu: float,
               mass: np.ndarray, free: np.ndarray, iterations: int = 300, rtol: float = 1e-6,
               seed: int = 0) -> float:
-    """Largest angular eigenfrequency ω_max [rad/s] of M⁻¹K restricted to the free vertices."""
+    """Largest angular eigenfrequency ω_max [rad/s] of M⁻¹K (the triangle scheme) restricted
+    to the free vertices."""
+    return omega_max_of(lambda u: stiffness_apply(geometry, triangles, lam, mu, u), mass, free,
+                        iterations, rtol, seed)
+
+
+def omega_max_of(apply, mass: np.ndarray, free: np.ndarray, iterations: int = 300,
+                 rtol: float = 1e-6, seed: int = 0) -> float:
+    """ω_max [rad/s] of M⁻¹K for a stiffness ``apply(u) -> K u`` [N], by power iteration on
+    M^{-½} K M^{-½} over the free vertices."""
     rng = np.random.default_rng(seed)
     s = np.where(free, 1.0 / np.sqrt(mass), 0.0)[:, None]  # M^{-½} on free vertices, 0 on fixed
     y = rng.standard_normal((len(mass), 2)) * (s > 0)
     y /= np.linalg.norm(y)
     value = 0.0
     for _ in range(iterations):
-        z = s * stiffness_apply(geometry, triangles, lam, mu, s * y)
+        z = s * apply(s * y)
         new = float(np.vdot(y, z))  # Rayleigh quotient of the unit vector y
         norm = np.linalg.norm(z)
         if norm == 0.0:
@@ -82,18 +91,27 @@ def element_bound(geometry: DualGeometry, lam: float, mu: float, density: float,
     return float(np.sqrt(best))
 
 
-def mesh_omega_max(mesh, material, fixed: np.ndarray) -> float:
+def mesh_omega_max(mesh, material, fixed: np.ndarray, scheme: str = "triangle") -> float:
     """ω_max [rad/s] of one mesh (``TriMesh``) of ``material`` with ``fixed`` vertices [n] bool,
     at rest: power iteration up to ``POWER_ITERATION_MAX_TRIANGLES`` triangles, the element bound
-    (conservative) beyond. float64 numpy, no Warp."""
+    (conservative) beyond. ``scheme = "edge"`` iterates the edge-smoothed stiffness, which is
+    softer than the triangle one (its bound is the triangle element bound). float64 numpy."""
     from .geometry import dual_geometry
 
     geometry = dual_geometry(mesh)
     lam, mu = material.lame()
     mass = material.density * geometry.dual_area
-    if mesh.triangle_count <= POWER_ITERATION_MAX_TRIANGLES:
-        return omega_max(geometry, mesh.triangles, lam, mu, mass, ~np.asarray(fixed))
-    return element_bound(geometry, lam, mu, material.density)
+    if mesh.triangle_count > POWER_ITERATION_MAX_TRIANGLES:
+        return element_bound(geometry, lam, mu, material.density)
+    if scheme == "edge":
+        from .edges import edge_geometry, edge_stiffness_apply
+
+        eg = edge_geometry(mesh.triangles, geometry)
+        lam_k, mu_k = np.full(eg.edge_count, lam), np.full(eg.edge_count, mu)
+        apply = (lambda u: edge_stiffness_apply(eg, lam_k, mu_k, u))
+    else:
+        apply = (lambda u: stiffness_apply(geometry, mesh.triangles, lam, mu, u))
+    return omega_max_of(apply, mass, ~np.asarray(fixed))
 
 
 POWER_ITERATION_MAX_TRIANGLES = 20_000  # beyond: the element bound (about 10% conservative)

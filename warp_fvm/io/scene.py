@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core import mesh as meshlib
-from ..core.builder import TractionLoad
+from ..core.builder import SCHEMES, TractionLoad
 from ..core.materials import MODELS, PLANES, Material, material_class
 from ..core.precision import PRECISIONS
 from ..errors import SceneError
@@ -86,6 +86,7 @@ class Scene:
     damping: float = 0.0  # mass-proportional damping c [1/s]; 0: off
     integrator: Integrator = Integrator()
     dt_auto: bool = False  # time.dt was "auto" (resolved from the critical step)
+    scheme: str = "triangle"  # [scheme] strain: "triangle" (the seed's) or "edge" (smoothed)
     raw: dict = field(repr=False, compare=False, default_factory=dict)
 
 
@@ -195,6 +196,10 @@ def parse_scene(data: dict, source: str = "<scene>", default_name: str = "scene"
     else:
         check_steps(time, source)
 
+    sc = root.table("scheme") or Table({}, "scheme", source)
+    scheme = sc.choice("strain", SCHEMES, "triangle")
+    sc.finish()
+
     damping = 0.0
     d = root.table("damping")
     if d is not None:
@@ -239,7 +244,8 @@ def parse_scene(data: dict, source: str = "<scene>", default_name: str = "scene"
         p.finish()
     root.finish()
     return Scene(name, source, precision, mesh, origin, material, time, gravity, tuple(fixed),
-                 tuple(tractions), stretch, velocity, probe, damping, integrator, dt_auto, raw)
+                 tuple(tractions), stretch, velocity, probe, damping, integrator, dt_auto,
+                 scheme=scheme, raw=raw)
 
 
 def check_steps(time: Time, source: str) -> None:

@@ -23,7 +23,7 @@ from .scene import Scene, check_steps
 def builder_from_scene(scene: Scene) -> ModelBuilder:
     """A ``ModelBuilder`` holding the scene's body, loads and initial condition."""
     builder = ModelBuilder(scene.mesh, scene.material, precision=scene.precision,
-                           gravity=scene.gravity, damping=scene.damping)
+                           gravity=scene.gravity, damping=scene.damping, scheme=scene.scheme)
     for side in scene.fixed:
         builder.fix(side)
     for tr in scene.tractions:
@@ -44,7 +44,7 @@ def fixed_mask(scene: Scene) -> np.ndarray:
 
 def scene_omega_max(scene: Scene) -> float:
     """ω_max [rad/s] of the scene's body at rest (float64 numpy, no device)."""
-    return stability.mesh_omega_max(scene.mesh, scene.material, fixed_mask(scene))
+    return stability.mesh_omega_max(scene.mesh, scene.material, fixed_mask(scene), scene.scheme)
 
 
 def resolve(scene: Scene) -> Scene:

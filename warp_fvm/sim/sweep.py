@@ -46,7 +46,8 @@ log = logging.getLogger("warp_fvm")
 # Scene attributes that one batch of launches shares: key for messages -> getter.
 SHARED = {"time": lambda s: s.time, "precision": lambda s: s.precision,
           "integrator": lambda s: s.integrator, "material.model": lambda s: s.material.name,
-          "gravity": lambda s: s.gravity, "damping": lambda s: s.damping}
+          "gravity": lambda s: s.gravity, "damping": lambda s: s.damping,
+          "scheme.strain": lambda s: s.scheme}
 
 
 # -- variants ----------------------------------------------------------------------------------

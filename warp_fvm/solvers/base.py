@@ -52,9 +52,7 @@ class Solver:
         return (control if control is not None else self.model.no_control).arrays(self.model.k)
 
     def _elastic_forces(self, x, f) -> None:
-        m = self.model
-        wp.launch(m.k.elastic_forces, m.triangle_count, inputs=[m.elements, x, f],
-                  device=m.device)
+        self.model.launch_forces(x, f)
 
     def _advance_tractions(self, weight: float, dt: float, f_in, v, state_out) -> None:
         """Work weight Δt f_in · v, then ``state_out.f_ext`` at the new time."""

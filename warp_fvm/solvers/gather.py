@@ -89,6 +89,8 @@ class GatherSymplecticEuler(Solver):
         super().__init__(model)
         if model.variant_count > 1:
             raise ValueError("gather assembly runs single-variant models only")
+        if model.scheme != "triangle":
+            raise ValueError("gather assembly runs the triangle scheme only")
         self.gk = make_gather_kernels(model.precision, model.law, model.deterministic)
         offsets, corners = corner_adjacency(model.triangles)
         self.adj = self.gk.Adjacency()

@@ -65,7 +65,9 @@ class _Implicit(Solver):
                                         model.deterministic)
         n, dev, vec2, S = model.vertex_count, model.device, model.k.vec2, model.k.S
         mk = lambda: wp.zeros(n, dtype=vec2, device=dev)  # noqa: E731
-        nnz = 9 * model.triangle_count + n
+        self._blocks = (9 * model.triangle_count if model.edges is None
+                        else 16 * model.force_count)  # stiffness blocks before the mass ones
+        nnz = self._blocks + n
         self._buffers = SimpleNamespace(
             xn=mk(), vn=mk(), xt=mk(), trial=mk(), r=mk(), d=mk(),
             fe=wp.zeros(n if model.loaded_count else 1, dtype=vec2, device=dev),
@@ -114,10 +116,15 @@ class _Implicit(Solver):
             iterations += 1
             # J = α M + θ K; when a Newton step fails to reduce ‖g‖ (an indefinite StVK tangent
             # far from the solution), retry with J + shift·α M (shift 1, 10, 100, ...).
-            wp.launch(kk.stiffness_triplets, t, inputs=[m.elements, m.nodes, b.xt,
-                      S(self.theta), b.rows, b.cols, b.values], device=dev)
-            wp.launch(kk.mass_triplets, n, inputs=[m.nodes, S(alpha * (1.0 + shift)), 9 * t,
-                      b.rows, b.cols, b.values], device=dev)
+            if m.edges is None:
+                wp.launch(kk.stiffness_triplets, t, inputs=[m.elements, m.nodes, b.xt,
+                          S(self.theta), b.rows, b.cols, b.values], device=dev)
+            else:
+                wp.launch(kk.edge_stiffness_triplets, m.force_count,
+                          inputs=[m.elements, m.edges, m.nodes, b.xt, S(self.theta), b.rows,
+                                  b.cols, b.values], device=dev)
+            wp.launch(kk.mass_triplets, n, inputs=[m.nodes, S(alpha * (1.0 + shift)),
+                      self._blocks, b.rows, b.cols, b.values], device=dev)
             ws.bsr_set_from_triplets(b.A, b.rows, b.cols, b.values)
             b.d.zero_()
             self._solve(b.A, b.r, b.d)

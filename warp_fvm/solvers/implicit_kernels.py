@@ -26,6 +26,7 @@ from types import SimpleNamespace
 
 import warp as wp
 
+from ..core.edge_kernels import make_edge_kernels
 from ..core.kernels import make_kernels
 
 
@@ -38,6 +39,8 @@ def make_implicit_kernels(precision, material, batched: bool = False,
     S, C, vec2, mat22 = k.S, k.C, k.vec2, k.mat22
     Elements, Nodes, Loads, ControlArrays = k.Elements, k.Nodes, k.Loads, k.ControlArrays
     law = k.law
+    ek = make_edge_kernels(precision, material, batched, deterministic)
+    Edges = ek.Edges
 
     @wp.kernel(module="unique")
     def stiffness_triplets(e: Elements, nodes: Nodes, x: wp.array(dtype=vec2), theta: S,
@@ -63,6 +66,34 @@ def make_implicit_kernels(precision, material, batched: bool = False,
                 slot = 9 * tid + 3 * a + b
                 rows[slot] = t[a]
                 cols[slot] = t[b]
+                values[slot] = block
+
+    @wp.kernel(module="unique")
+    def edge_stiffness_triplets(e: Elements, ed: Edges, nodes: Nodes, x: wp.array(dtype=vec2),
+                                theta: S, rows: wp.array(dtype=int), cols: wp.array(dtype=int),
+                                values: wp.array(dtype=mat22)):
+        """Edge scheme: θ K_pq = θ A_k dP(F_k; e_β ⊗ b_q) b_p for the 16 vertex pairs of edge
+        j (b_a = −(b_b + b_c + b_d)); zero where p or q is fixed."""
+        j = wp.tid()
+        q4 = ed.vertex[j]
+        t = ed.triangle[j]
+        F = ek.edge_gradient(ed, j, x)
+        lam, mu = k.lame_lam(e, t), k.lame_mu(e, t)
+        B = ed.grad[j]
+        b = wp.matrix_from_rows(-(B[0] + B[1] + B[2]), B[0], B[1], B[2])  # rows b_a..b_d
+        scale = C(theta) * ed.area[j]
+        for qq in range(4):
+            bq = b[qq]
+            c0 = law.dpk1(F, wp.outer(k.vec2c(C(1.0), C(0.0)), bq), lam, mu)
+            c1 = law.dpk1(F, wp.outer(k.vec2c(C(0.0), C(1.0)), bq), lam, mu)
+            for p in range(4):
+                bp = b[p]
+                block = mat22(scale * wp.matrix_from_cols(c0 @ bp, c1 @ bp))
+                if nodes.inv_mass[q4[p]] == S(0.0) or nodes.inv_mass[q4[qq]] == S(0.0):
+                    block = mat22()
+                slot = 16 * j + 4 * p + qq
+                rows[slot] = q4[p]
+                cols[slot] = q4[qq]
                 values[slot] = block
 
     @wp.kernel(module="unique")
@@ -134,5 +165,7 @@ def make_implicit_kernels(precision, material, batched: bool = False,
             if fc[0] != S(0.0) or fc[1] != S(0.0):
                 wp.atomic_add(control.work, slot, wp.float64(wp.dot(fc, dx)))
 
-    return SimpleNamespace(stiffness_triplets=stiffness_triplets, mass_triplets=mass_triplets,
+    return SimpleNamespace(stiffness_triplets=stiffness_triplets,
+                           edge_stiffness_triplets=edge_stiffness_triplets,
+                           mass_triplets=mass_triplets,
                            blend=blend, residual=residual, axpy=axpy, finish=finish)
