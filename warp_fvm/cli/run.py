@@ -73,6 +73,10 @@ def add_parsers(sub) -> None:
                           "two kernels per step) or 'gather' (one fused kernel per step, each "
                           "vertex sums its triangles in a fixed order: deterministic on CUDA; "
                           "symplectic_euler only)")
+    run.add_argument("--stepping", choices=("auto", "resident", "launches"), default="auto",
+                     help="'resident' advances all steps of an output frame in one launch "
+                          "(one thread block per body; small meshes), 'launches' one launch "
+                          "per phase; 'auto' (default) picks resident where it is faster")
     run.add_argument("--deterministic", action="store_true",
                      help="bit-exact repeats on CUDA (Warp's deterministic atomics; slower). "
                           "CPU runs are deterministic anyway")
@@ -122,6 +126,8 @@ def cmd_run(args) -> int:
     if args.assembly == "gather" and scene.scheme != "triangle":
         raise SceneError(f"is implemented for the triangle scheme only, not scheme.strain = "
                          f"{scene.scheme}", "--assembly", None, "gather")
+    if args.stepping == "resident":
+        _check_resident(scene, args)
     device = select_device(args.device)
     out = args.out if args.out is not None else Path("out") / scene.name
     progress = None if args.quiet else Progress()
@@ -129,7 +135,8 @@ def cmd_run(args) -> int:
                             usd_color=None if args.usd_color == "none" else args.usd_color,
                             plot=not args.no_plot)
     execution = ExecutionOptions(use_graph=False if args.no_graph else None,
-                                 deterministic=args.deterministic, assembly=args.assembly)
+                                 deterministic=args.deterministic, assembly=args.assembly,
+                                 stepping=args.stepping)
     with StopFlag() as stop:
         result = run_scene(scene, device, out, outputs=outputs, execution=execution,
                            control=RunControl(checkpoint_every=args.checkpoint_every,
@@ -138,6 +145,24 @@ def cmd_run(args) -> int:
     if progress is not None:
         progress.close()
     return report(result, scene.source, args.quiet)
+
+
+def _check_resident(scene, args) -> None:
+    """SceneError (``--stepping``) unless the scene can run block-resident."""
+    from ..core.precision import get_precision
+    from ..solvers.resident import CAPACITIES, RESIDENT, capacity
+
+    method = scene.integrator.method
+    if method not in RESIDENT:
+        raise SceneError(f"resident stepping runs the explicit solvers, not {method}",
+                         "--stepping", None, "resident")
+    if capacity(scene.mesh.vertex_count, get_precision(scene.precision)) is None:
+        raise SceneError(f"resident stepping holds at most {CAPACITIES[-1]} vertices per body "
+                         f"(this mesh has {scene.mesh.vertex_count})", "--stepping", None,
+                         "resident")
+    if args.deterministic or args.assembly != "atomic":
+        raise SceneError("resident stepping excludes --deterministic and --assembly gather",
+                         "--stepping", None, "resident")
 
 
 def cmd_sweep(args) -> int:

@@ -87,7 +87,7 @@ def make_edge_kernels(precision, material, batched: bool = False,
         wp.atomic_add(sums, 3 * slot + 1, wp.float64(psi * e.area[tid]))
         wp.atomic_min(min_det, slot, lowest)
 
-    @wp.kernel(module="unique")
+    @wp.kernel(module="unique", module_options=module_options())
     def edge_fields(e: Elements, ed: Edges, x: wp.array(dtype=vec2),
                     F_out: wp.array(dtype=mat22c), psi: wp.array(dtype=C),
                     P_out: wp.array(dtype=mat22c), sigma: wp.array(dtype=mat22c),

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from .kernels import make_kernels
+from .kernels import make_kernels, module_options
 
 #: Field name → (label, unit) of the per-triangle scalar fields that pictures can show.
 FIELDS = {
@@ -40,7 +40,7 @@ def _field_kernel(precision, material, batched: bool):
     k = make_kernels(precision, material, batched)
     C, mat22c = k.C, k.mat22c
 
-    @wp.kernel(module="unique")
+    @wp.kernel(module="unique", module_options=module_options())
     def triangle_fields(e: k.Elements, x: wp.array(dtype=k.vec2), F_out: wp.array(dtype=mat22c),
                         psi: wp.array(dtype=C), P_out: wp.array(dtype=mat22c),
                         sigma: wp.array(dtype=mat22c), sigma_zz: wp.array(dtype=C),

@@ -35,9 +35,13 @@ from .materials import Material
 from .precision import Precision
 
 
-def module_options(deterministic: bool) -> dict:
-    """Warp module options of the kernels (RUN_TO_RUN deterministic atomics if asked)."""
-    return {"deterministic": wp.DeterministicMode.RUN_TO_RUN} if deterministic else {}
+def module_options(deterministic: bool = False) -> dict:
+    """Warp module options of the kernels: forward only (nothing here is differentiated: half
+    the compile time), RUN_TO_RUN deterministic atomics if asked."""
+    options = {"enable_backward": False}
+    if deterministic:
+        options["deterministic"] = wp.DeterministicMode.RUN_TO_RUN
+    return options
 
 
 @functools.cache

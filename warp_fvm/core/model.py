@@ -189,6 +189,13 @@ class Model:
         ed.triangle_edges = self._array(eg.triangle_edges, wp.vec3i)
         self.edges = ed
 
+    def ek_placeholder(self):
+        """An empty ``Edges`` struct for kernels that take one (triangle scheme)."""
+        from .edge_kernels import make_edge_kernels
+
+        return make_edge_kernels(self.precision, self.law, self.k.batched,
+                                 self.deterministic).Edges()
+
     @property
     def force_count(self) -> int:
         """Threads of the elastic force kernel: triangles, or edges for the edge scheme."""

@@ -73,7 +73,7 @@ def newton_options(scene: Scene) -> NewtonOptions:
                          linear_solver=i.linear_solver, max_linear=i.max_linear)
 
 
-def scene_solver(model, scene: Scene, assembly: str = "atomic"):
-    """The solver of the scene's ``integrator.method`` for ``model``."""
+def scene_solver(model, scene: Scene, assembly: str = "atomic", stepping: str = "auto"):
+    """The solver of the scene's ``integrator.method`` for ``model`` (``solvers.make_solver``)."""
     return make_solver(model, scene.integrator.method, assembly=assembly,
-                       newton=newton_options(scene))
+                       newton=newton_options(scene), stepping=stepping)

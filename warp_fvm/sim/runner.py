@@ -46,11 +46,13 @@ class OutputOptions:
 @dataclass(frozen=True)
 class ExecutionOptions:
     """use_graph: replay captured graphs (default: for explicit solvers); deterministic: Warp's
-    RUN_TO_RUN atomics (CUDA); assembly: ``atomic`` or ``gather``."""
+    RUN_TO_RUN atomics (CUDA); assembly: ``atomic`` or ``gather``; stepping: ``auto``,
+    ``resident`` (one launch per output frame) or ``launches`` (``solvers.resident``)."""
 
     use_graph: bool | None = None
     deterministic: bool = False
     assembly: str = "atomic"
+    stepping: str = "auto"
 
 
 @dataclass(frozen=True)
@@ -172,7 +174,8 @@ def run_scene(scene: Scene, device=None, out_dir: str | Path | None = None, *,
     recorded in the result (not raised) after every frame up to it has been written.
     """
     sim = Simulation(scene, device, use_graph=execution.use_graph,
-                     deterministic=execution.deterministic, assembly=execution.assembly)
+                     deterministic=execution.deterministic, assembly=execution.assembly,
+                     stepping=execution.stepping)
     for message in scene_warnings(sim.scene, sim.critical_dt()):
         log.warning(message)
     out_dir = None if out_dir is None else Path(out_dir)
@@ -181,7 +184,7 @@ def run_scene(scene: Scene, device=None, out_dir: str | Path | None = None, *,
         ckpt.write_run_info(out_dir, scene, {
             "usd": outputs.usd, "checkpoint_every": control.checkpoint_every,
             "max_steps": control.max_steps, "deterministic": execution.deterministic,
-            "assembly": execution.assembly, "vtk": outputs.vtk,
+            "assembly": execution.assembly, "stepping": execution.stepping, "vtk": outputs.vtk,
             "usd_thickness": outputs.usd_thickness, "usd_color": outputs.usd_color,
             "plot": outputs.plot})
     return _run(sim, out_dir, outputs, control)
@@ -198,7 +201,8 @@ def resume_run(out_dir: str | Path, device=None, *, use_graph: bool | None = Non
     options = info.get("options", {})
     sim = Simulation(scene, device, use_graph=use_graph,
                      deterministic=options.get("deterministic", False),
-                     assembly=options.get("assembly", "atomic"))
+                     assembly=options.get("assembly", "atomic"),
+                     stepping=options.get("stepping", "auto"))
     ckpt.load_checkpoint(out_dir, sim)
     outputs = OutputOptions(**{k: options[k] for k in asdict(OutputOptions()) if k in options})
     control = RunControl(max_steps=options.get("max_steps"),

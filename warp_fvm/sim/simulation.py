@@ -31,16 +31,18 @@ class Simulation:
 
     use_graph: capture the steps of one output frame in a graph and replay it (default: on for
         explicit solvers). deterministic: Warp's run-to-run deterministic atomics (CUDA).
-    assembly: ``atomic`` or ``gather`` (``solvers.make_solver``).
+    assembly: ``atomic`` or ``gather``; stepping: ``auto``, ``resident`` (many steps per
+    launch) or ``launches`` (``solvers.make_solver``).
     """
 
     def __init__(self, scene, device=None, *, use_graph: bool | None = None,
-                 deterministic: bool = False, assembly: str = "atomic"):
+                 deterministic: bool = False, assembly: str = "atomic",
+                 stepping: str = "auto"):
         from ..io.scene_build import build_model, resolve, scene_solver
 
         scene = resolve(scene)
         model = build_model(scene, device, deterministic=deterministic)
-        self._setup(model, scene_solver(model, scene, assembly), scene.time.dt,
+        self._setup(model, scene_solver(model, scene, assembly, stepping), scene.time.dt,
                     [probe_at(scene.mesh, scene.probe)], scene.integrator.energy_growth,
                     use_graph)
         self.scene, self.name = scene, scene.name
@@ -108,6 +110,9 @@ class Simulation:
 
     def _launch_steps(self, n: int) -> None:
         """n steps that end in ``self.state`` (two states swap; an odd count copies back)."""
+        if getattr(self.solver, "resident", False):
+            self.solver.advance(self.state, self.state, self.dt, n, self.control)
+            return
         if self._spare is None:
             for _ in range(n):
                 self.solver.step(self.state, self.state, self.dt, self.control)

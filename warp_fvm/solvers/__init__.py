@@ -16,6 +16,8 @@ from .base import Solver
 from .explicit import RK4, SymplecticEuler, Verlet
 from .gather import GatherSymplecticEuler
 from .implicit import ImplicitEuler, ImplicitMidpoint, NewtonOptions
+from .resident import (RESIDENT, STEPPINGS, ResidentRK4, ResidentSymplecticEuler,
+                       ResidentVerlet, choose_stepping)
 
 SOLVERS = {c.name: c for c in (SymplecticEuler, Verlet, RK4, ImplicitEuler, ImplicitMidpoint)}
 METHODS = tuple(SOLVERS)
@@ -24,12 +26,13 @@ ASSEMBLIES = ("atomic", "gather")
 
 
 def make_solver(model, method: str = "symplectic_euler", *, assembly: str = "atomic",
-                newton: NewtonOptions | None = None) -> Solver:
+                newton: NewtonOptions | None = None, stepping: str = "auto") -> Solver:
     """The solver of ``method`` for ``model``.
 
     assembly: ``atomic`` (per-triangle scatter with atomics) or ``gather`` (one fused,
     deterministic kernel per step; symplectic Euler only). newton: options of the implicit
-    solvers.
+    solvers. stepping: ``auto`` (block-resident for explicit solvers where it pays,
+    ``resident.choose_stepping``), ``resident`` or ``launches`` (one launch per phase).
     """
     if method not in SOLVERS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
@@ -40,9 +43,14 @@ def make_solver(model, method: str = "symplectic_euler", *, assembly: str = "ato
     if assembly != "atomic":
         raise ValueError(f"assembly must be one of {ASSEMBLIES}, got {assembly!r}")
     cls = SOLVERS[method]
-    return cls(model) if cls.explicit else cls(model, newton)
+    if not cls.explicit:
+        return cls(model, newton)
+    if choose_stepping(model, method, stepping):
+        return RESIDENT[method](model)
+    return cls(model)
 
 
 __all__ = ["ASSEMBLIES", "EXPLICIT_METHODS", "METHODS", "RK4", "SOLVERS",
            "GatherSymplecticEuler", "ImplicitEuler", "ImplicitMidpoint", "NewtonOptions",
+           "ResidentRK4", "ResidentSymplecticEuler", "ResidentVerlet", "STEPPINGS",
            "Solver", "SymplecticEuler", "Verlet", "make_solver"]

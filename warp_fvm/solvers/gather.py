@@ -32,7 +32,7 @@ def corner_adjacency(triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 @functools.cache
 def make_gather_kernels(precision, material, deterministic: bool = False):
     ek = make_explicit_kernels(precision, material, False, deterministic)
-    from ..core.kernels import make_kernels
+    from ..core.kernels import make_kernels, module_options
 
     k = make_kernels(precision, material, False, deterministic)
     S, vec2 = k.S, k.vec2
@@ -42,7 +42,7 @@ def make_gather_kernels(precision, material, deterministic: bool = False):
         offsets: wp.array(dtype=wp.int32)  # [vertex_count + 1]
         corners: wp.array(dtype=wp.int32)  # [3 triangle_count]: 3 e + local corner
 
-    @wp.kernel(module="unique")
+    @wp.kernel(module="unique", module_options=module_options())
     def gather_symplectic_euler(e: k.Elements, nodes: k.Nodes, loads: k.Loads,
                                 control: k.ControlArrays, adj: Adjacency, dt: S,
                                 s_in: k.StateArrays, s_out: k.StateArrays):

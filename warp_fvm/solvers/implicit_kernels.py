@@ -27,7 +27,7 @@ from types import SimpleNamespace
 import warp as wp
 
 from ..core.edge_kernels import make_edge_kernels
-from ..core.kernels import make_kernels
+from ..core.kernels import make_kernels, module_options
 
 
 @functools.cache
@@ -42,7 +42,7 @@ def make_implicit_kernels(precision, material, batched: bool = False,
     ek = make_edge_kernels(precision, material, batched, deterministic)
     Edges = ek.Edges
 
-    @wp.kernel(module="unique")
+    @wp.kernel(module="unique", module_options=module_options())
     def stiffness_triplets(e: Elements, nodes: Nodes, x: wp.array(dtype=vec2), theta: S,
                            rows: wp.array(dtype=int), cols: wp.array(dtype=int),
                            values: wp.array(dtype=mat22)):
@@ -68,7 +68,7 @@ def make_implicit_kernels(precision, material, batched: bool = False,
                 cols[slot] = t[b]
                 values[slot] = block
 
-    @wp.kernel(module="unique")
+    @wp.kernel(module="unique", module_options=module_options())
     def edge_stiffness_triplets(e: Elements, ed: Edges, nodes: Nodes, x: wp.array(dtype=vec2),
                                 theta: S, rows: wp.array(dtype=int), cols: wp.array(dtype=int),
                                 values: wp.array(dtype=mat22)):
@@ -96,7 +96,7 @@ def make_implicit_kernels(precision, material, batched: bool = False,
                 cols[slot] = q4[qq]
                 values[slot] = block
 
-    @wp.kernel(module="unique")
+    @wp.kernel(module="unique", module_options=module_options())
     def mass_triplets(nodes: Nodes, alpha: S, offset: int, rows: wp.array(dtype=int),
                       cols: wp.array(dtype=int), values: wp.array(dtype=mat22)):
         """α M_i I on free vertices, I on fixed ones (their rows then give Δ = 0)."""
@@ -108,14 +108,14 @@ def make_implicit_kernels(precision, material, batched: bool = False,
         cols[offset + i] = i
         values[offset + i] = d * wp.identity(n=2, dtype=S)
 
-    @wp.kernel(module="unique")
+    @wp.kernel(module="unique", module_options=module_options())
     def blend(xn: wp.array(dtype=vec2), x: wp.array(dtype=vec2), theta: S,
               out: wp.array(dtype=vec2)):
         """out = x_n + θ (x − x_n)."""
         i = wp.tid()
         out[i] = xn[i] + theta * (x[i] - xn[i])
 
-    @wp.kernel(module="unique")
+    @wp.kernel(module="unique", module_options=module_options())
     def residual(nodes: Nodes, loads: Loads, control: ControlArrays, alpha: S, beta: S,
                  x: wp.array(dtype=vec2), xn: wp.array(dtype=vec2), vn: wp.array(dtype=vec2),
                  f: wp.array(dtype=k.vec2a), f_ext: wp.array(dtype=vec2),
@@ -139,14 +139,14 @@ def make_implicit_kernels(precision, material, batched: bool = False,
         r[i] = out
         size[i] = mag
 
-    @wp.kernel(module="unique")
+    @wp.kernel(module="unique", module_options=module_options())
     def axpy(x: wp.array(dtype=vec2), d: wp.array(dtype=vec2), s: S,
              out: wp.array(dtype=vec2)):
         """out = x + s d."""
         i = wp.tid()
         out[i] = x[i] + s * d[i]
 
-    @wp.kernel(module="unique")
+    @wp.kernel(module="unique", module_options=module_options())
     def finish(nodes: Nodes, loads: Loads, control: ControlArrays, xn: wp.array(dtype=vec2),
                vn: wp.array(dtype=vec2), x: wp.array(dtype=vec2), a: S, b: S,
                f_ext: wp.array(dtype=vec2), work: wp.array(dtype=wp.float64),

@@ -1,0 +1,329 @@
+"""Kernels of block-resident stepping (orchestrated in ``resident.py``): many steps per launch.
+
+One thread block per variant advances its body ``steps`` steps in one launch. Per step the
+block's threads compute the elastic forces of its triangles (or edges) and scatter them into a
+shared-memory tile with ``wp.tile_scatter_add`` (whose barrier separates the force phase from
+the update phase), then update their vertices, reading and clearing the tile; tractions and
+their work follow as in ``core/kernels.advance_tractions``. The arithmetic of every step is
+that of the launch-per-phase solvers (``explicit_kernels.py``), in the same order on the CPU,
+where Warp runs one lane per block: results are bit for bit those of the plain path there.
+
+Tile shape: ``capacity`` vertices per variant (a compile-time constant). Loops run the same
+trip count in every thread (cooperative tile calls), masked where past the end.
+"""
+
+import functools
+from types import SimpleNamespace
+
+import warp as wp
+
+from ..core.edge_kernels import make_edge_kernels
+from ..core.kernels import make_kernels, module_options
+from .explicit_kernels import make_explicit_kernels
+
+
+@functools.cache
+def make_resident_kernels(precision, material, batched: bool, scheme: str, capacity: int,
+                          deterministic: bool = False) -> SimpleNamespace:
+    options = module_options(deterministic)
+    k = make_kernels(precision, material, batched, deterministic)
+    ek = make_explicit_kernels(precision, material, batched, deterministic)
+    gk = make_edge_kernels(precision, material, batched, deterministic)
+    S, vec2, vec2a = k.S, k.vec2, k.vec2a
+    Elements, Nodes, Loads = k.Elements, k.Nodes, k.Loads
+    StateArrays, ControlArrays, Edges = k.StateArrays, k.ControlArrays, gk.Edges
+    Tile = wp.tile(dtype=vec2a, shape=(capacity,))
+    half = S(0.5)
+
+    @wp.struct
+    class Blocks:
+        """Per variant b (shape [variants + 1]): its range of vertices, force elements
+        (triangles or edges) and loaded vertices; ``done`` counts finished blocks ([1])."""
+
+        vertex: wp.array(dtype=wp.int32)
+        element: wp.array(dtype=wp.int32)
+        loaded: wp.array(dtype=wp.int32)
+        done: wp.array(dtype=wp.int32)
+
+    @wp.func
+    def barrier(f: Tile):
+        """A block-wide barrier (a scatter that adds nothing)."""
+        wp.tile_scatter_add(f, 0, vec2a(), False)
+
+    if scheme == "edge":
+        @wp.func
+        def force_phase(e: Elements, ed: Edges, x: wp.array(dtype=vec2), f: Tile, b: Blocks,
+                        blk: int, lane: int, nb: int):
+            """f_tile += the edge forces of the block's edges (a, b, c, d per edge, in order)."""
+            v0, j0, j1 = b.vertex[blk], b.element[blk], b.element[blk + 1]
+            for it in range((j1 - j0 + nb - 1) // nb):
+                j = j0 + lane + it * nb
+                ok = j < j1
+                jj = wp.min(j, j1 - 1)
+                t = ed.triangle[jj]
+                P = k.law.pk1(gk.edge_gradient(ed, jj, x), k.lame_lam(e, t), k.lame_mu(e, t))
+                B = ed.grad[jj]
+                A = ed.area[jj]
+                fb = -A * (P @ B[0])
+                fc = -A * (P @ B[1])
+                fd = -A * (P @ B[2])
+                q = ed.vertex[jj]
+                wp.tile_scatter_add(f, q[0] - v0, vec2a(-(fb + fc + fd)), ok)
+                wp.tile_scatter_add(f, q[1] - v0, vec2a(fb), ok)
+                wp.tile_scatter_add(f, q[2] - v0, vec2a(fc), ok)
+                wp.tile_scatter_add(f, q[3] - v0, vec2a(fd), ok)
+    else:
+        @wp.func
+        def force_phase(e: Elements, ed: Edges, x: wp.array(dtype=vec2), f: Tile, b: Blocks,
+                        blk: int, lane: int, nb: int):
+            """f_tile += P g of the block's triangles (corners i, j, k in order)."""
+            v0, t0, t1 = b.vertex[blk], b.element[blk], b.element[blk + 1]
+            for it in range((t1 - t0 + nb - 1) // nb):
+                t = t0 + lane + it * nb
+                ok = t < t1
+                tt = wp.min(t, t1 - 1)
+                tri = e.tri[tt]
+                P = k.law.pk1(k.deformation_gradient(e, tri, x, tt), k.lame_lam(e, tt),
+                              k.lame_mu(e, tt))
+                g = e.corner[tt]
+                fj = P @ g[0]
+                fk = P @ g[1]
+                wp.tile_scatter_add(f, tri[0] - v0, vec2a(-(fj + fk)), ok)
+                wp.tile_scatter_add(f, tri[1] - v0, vec2a(fj), ok)
+                wp.tile_scatter_add(f, tri[2] - v0, vec2a(fk), ok)
+
+    @wp.func
+    def take_force(f: Tile, i: int, v0: int, ok: bool):
+        """Read vertex i's force from the tile (every thread calls) and clear it."""
+        fa = wp.tile_extract(f, i - v0)
+        if ok:
+            f[i - v0] = vec2a()
+        return fa
+
+    @wp.func
+    def traction_phase(loads: Loads, nodes: Nodes, b: Blocks, weight: S, dt: S, clock: int,
+                       s: StateArrays, blk: int, lane: int, nb: int):
+        """W += weight Δt f_ext · v, then f_ext at t = clock Δt (``advance_tractions``)."""
+        l0, l1 = b.loaded[blk], b.loaded[blk + 1]
+        for it in range((l1 - l0 + nb - 1) // nb):
+            j = l0 + lane + it * nb
+            if j < l1:
+                i = loads.vertex[j]
+                fe = s.f_ext[i]
+                if fe[0] != S(0.0) or fe[1] != S(0.0):
+                    wp.atomic_add(s.work, k.node_slot(nodes, i),
+                                  wp.float64(weight * dt * wp.dot(fe, s.v[i])))
+                s.f_ext[i] = k.traction_at(loads, j, S(clock) * dt)
+
+    @wp.func
+    def set_stage_tractions(loads: Loads, b: Blocks, dt: S, clock: int, offset: S,
+                            out: wp.array(dtype=vec2), blk: int, lane: int, nb: int):
+        """out[vertex j] = traction force at t = (clock + offset) Δt (``set_tractions``)."""
+        l0, l1 = b.loaded[blk], b.loaded[blk + 1]
+        for it in range((l1 - l0 + nb - 1) // nb):
+            j = l0 + lane + it * nb
+            if j < l1:
+                out[loads.vertex[j]] = k.traction_at(loads, j, (S(clock) + offset) * dt)
+
+    @wp.func
+    def copy_in(s_in: StateArrays, s: StateArrays, b: Blocks, blk: int, lane: int, nb: int):
+        """s ← s_in over the block's vertices and work slot (when the states differ)."""
+        v0, v1 = b.vertex[blk], b.vertex[blk + 1]
+        for it in range((v1 - v0 + nb - 1) // nb):
+            i = v0 + lane + it * nb
+            if i < v1:
+                s.x[i] = s_in.x[i]
+                s.v[i] = s_in.v[i]
+                if s_in.f_ext.shape[0] > 1:
+                    s.f_ext[i] = s_in.f_ext[i]
+                if s_in.a.shape[0] > 1 and s.a.shape[0] > 1:
+                    s.a[i] = s_in.a[i]
+        if lane == 0:
+            s.work[blk] = s_in.work[blk]
+
+    @wp.func
+    def finish(b: Blocks, s_in: StateArrays, s: StateArrays, steps: int, lane: int):
+        """The last block to finish sets the clock (every block has read it by then)."""
+        if lane == 0:
+            blocks = b.vertex.shape[0] - 1
+            if wp.atomic_add(b.done, 0, 1) == blocks - 1:
+                s.clock[0] = s_in.clock[0] + steps
+                b.done[0] = 0
+
+    @wp.func
+    def gravity_of(nodes: Nodes, i: int):
+        w = nodes.inv_mass[i]
+        g = vec2()
+        if w > S(0.0):
+            g = nodes.gravity
+        return g
+
+    @wp.kernel(module="unique", module_options=options)
+    def symplectic_euler(e: Elements, ed: Edges, nodes: Nodes, loads: Loads,
+                         control: ControlArrays, b: Blocks, dt: S, steps: int,
+                         s_in: StateArrays, s: StateArrays, copy: int):
+        """``steps`` symplectic-Euler steps of the block's variant (explicit_kernels)."""
+        blk, lane = wp.tid()
+        nb = wp.block_dim()
+        f = wp.tile_zeros(shape=capacity, dtype=vec2a, storage="shared")
+        v0, v1 = b.vertex[blk], b.vertex[blk + 1]
+        clock0 = s_in.clock[0]
+        if copy != 0:
+            copy_in(s_in, s, b, blk, lane, nb)
+        barrier(f)
+        for step in range(steps):
+            force_phase(e, ed, s.x, f, b, blk, lane, nb)
+            for it in range((v1 - v0 + nb - 1) // nb):
+                i = v0 + lane + it * nb
+                ok = i < v1
+                ii = wp.min(i, v1 - 1)
+                fa = take_force(f, ii, v0, ok)
+                if ok:
+                    fe = vec2()
+                    if loads.active != 0:
+                        fe = s.f_ext[ii]
+                    force = vec2(fa) + fe
+                    if control.active != 0:
+                        force = force + control.force[ii]
+                    v_new = (s.v[ii] + dt * (nodes.inv_mass[ii] * force + gravity_of(nodes, ii))) \
+                        / (S(1.0) + dt * nodes.damping)
+                    s.x[ii] = s.x[ii] + dt * v_new
+                    s.v[ii] = v_new
+                    ek.control_work(nodes, control, ii, dt, v_new)
+            barrier(f)
+            if loads.active != 0:
+                traction_phase(loads, nodes, b, S(1.0), dt, clock0 + step + 1, s, blk, lane, nb)
+                barrier(f)
+        finish(b, s_in, s, steps, lane)
+
+    @wp.kernel(module="unique", module_options=options)
+    def verlet(e: Elements, ed: Edges, nodes: Nodes, loads: Loads, control: ControlArrays,
+               b: Blocks, dt: S, steps: int, s_in: StateArrays, s: StateArrays, copy: int):
+        """``steps`` velocity-Verlet steps of the block's variant (explicit_kernels)."""
+        blk, lane = wp.tid()
+        nb = wp.block_dim()
+        f = wp.tile_zeros(shape=capacity, dtype=vec2a, storage="shared")
+        v0, v1 = b.vertex[blk], b.vertex[blk + 1]
+        clock0 = s_in.clock[0]
+        if copy != 0:
+            copy_in(s_in, s, b, blk, lane, nb)
+        barrier(f)
+        for step in range(steps):
+            for it in range((v1 - v0 + nb - 1) // nb):  # drift
+                i = v0 + lane + it * nb
+                if i < v1:
+                    vh = s.v[i] + half * dt * s.a[i]
+                    s.v[i] = vh
+                    s.x[i] = s.x[i] + dt * vh
+                    ek.control_work(nodes, control, i, half * dt, vh)
+            barrier(f)
+            if loads.active != 0:
+                traction_phase(loads, nodes, b, half, dt, clock0 + step + 1, s, blk, lane, nb)
+                barrier(f)
+            force_phase(e, ed, s.x, f, b, blk, lane, nb)
+            for it in range((v1 - v0 + nb - 1) // nb):  # kick
+                i = v0 + lane + it * nb
+                ok = i < v1
+                ii = wp.min(i, v1 - 1)
+                fa = take_force(f, ii, v0, ok)
+                if ok:
+                    fe = vec2()
+                    if loads.active != 0:
+                        fe = s.f_ext[ii]
+                    force = vec2(fa) + fe
+                    if control.active != 0:
+                        force = force + control.force[ii]
+                    vh = s.v[ii]
+                    a = ek.acceleration(nodes, ii, force, vh)
+                    s.a[ii] = a
+                    s.v[ii] = vh + half * dt * a
+                    if loads.active != 0:
+                        if fe[0] != S(0.0) or fe[1] != S(0.0):
+                            wp.atomic_add(s.work, k.node_slot(nodes, ii),
+                                          wp.float64(half * dt * wp.dot(fe, vh)))
+                    ek.control_work(nodes, control, ii, half * dt, vh)
+            barrier(f)
+        finish(b, s_in, s, steps, lane)
+
+    @wp.kernel(module="unique", module_options=options)
+    def rk4(e: Elements, ed: Edges, nodes: Nodes, loads: Loads, control: ControlArrays,
+            b: Blocks, dt: S, steps: int, s_in: StateArrays, s: StateArrays, copy: int,
+            xs: wp.array(dtype=vec2), vs: wp.array(dtype=vec2), xa: wp.array(dtype=vec2),
+            va: wp.array(dtype=vec2), fe_stage: wp.array(dtype=vec2)):
+        """``steps`` classical RK4 steps of the block's variant (explicit_kernels.rk4_stage)."""
+        blk, lane = wp.tid()
+        nb = wp.block_dim()
+        f = wp.tile_zeros(shape=capacity, dtype=vec2a, storage="shared")
+        v0, v1 = b.vertex[blk], b.vertex[blk + 1]
+        clock0 = s_in.clock[0]
+        if copy != 0:
+            copy_in(s_in, s, b, blk, lane, nb)
+        barrier(f)
+        for step in range(steps):
+            clock = clock0 + step
+            for stage in range(4):
+                weight = S(1.0)  # RK4.STAGES: (weight, next point, time offset)
+                next_coef = S(0.5)
+                offset = S(0.0)
+                if stage == 1:
+                    weight = S(2.0)
+                    offset = S(0.5)
+                elif stage == 2:
+                    weight = S(2.0)
+                    next_coef = S(1.0)
+                    offset = S(0.5)
+                elif stage == 3:
+                    next_coef = S(0.0)
+                    offset = S(1.0)
+                if loads.active != 0 and stage > 0:
+                    if stage == 3:
+                        set_stage_tractions(loads, b, dt, clock, offset, s.f_ext, blk, lane, nb)
+                    else:
+                        set_stage_tractions(loads, b, dt, clock, offset, fe_stage, blk, lane,
+                                            nb)
+                    barrier(f)
+                if stage == 0:
+                    force_phase(e, ed, s.x, f, b, blk, lane, nb)
+                else:
+                    force_phase(e, ed, xs, f, b, blk, lane, nb)
+                for it in range((v1 - v0 + nb - 1) // nb):
+                    i = v0 + lane + it * nb
+                    ok = i < v1
+                    ii = wp.min(i, v1 - 1)
+                    fa = take_force(f, ii, v0, ok)
+                    if ok:
+                        fe = vec2()
+                        if loads.active != 0:
+                            if stage == 0 or stage == 3:
+                                fe = s.f_ext[ii]
+                            else:
+                                fe = fe_stage[ii]
+                        force = vec2(fa) + fe
+                        if control.active != 0:
+                            force = force + control.force[ii]
+                        kx = vs[ii]
+                        if stage == 0:
+                            kx = s.v[ii]
+                        kv = ek.acceleration(nodes, ii, force, kx)
+                        sx = xa[ii] + weight * kx
+                        sv = va[ii] + weight * kv
+                        if loads.active != 0:
+                            if fe[0] != S(0.0) or fe[1] != S(0.0):
+                                wp.atomic_add(s.work, k.node_slot(nodes, ii), wp.float64(
+                                    weight * dt / S(6.0) * wp.dot(fe, kx)))
+                        ek.control_work(nodes, control, ii, weight * dt / S(6.0), kx)
+                        if stage == 3:
+                            s.x[ii] = s.x[ii] + dt / S(6.0) * sx
+                            s.v[ii] = s.v[ii] + dt / S(6.0) * sv
+                            xa[ii] = vec2()
+                            va[ii] = vec2()
+                        else:
+                            xa[ii] = sx
+                            va[ii] = sv
+                            xs[ii] = s.x[ii] + next_coef * dt * kx
+                            vs[ii] = s.v[ii] + next_coef * dt * kv
+                barrier(f)
+        finish(b, s_in, s, steps, lane)
+
+    return SimpleNamespace(Blocks=Blocks, symplectic_euler=symplectic_euler, verlet=verlet,
+                           rk4=rk4)
