@@ -85,14 +85,36 @@ def make_diagnostic_kernels(precision, material, batched: bool = False,
         if nodes.inv_mass[i] > S(0.0):
             wp.atomic_add(sums, base + 2, wp.float64(-m * wp.dot(nodes.gravity, x[i] - x0[i])))
 
+    @wp.kernel(module="unique", module_options=options)
+    def pack_frame(sums: wp.array(dtype=wp.float64), min_det: wp.array(dtype=C),
+                   work: wp.array(dtype=wp.float64), control_work: wp.array(dtype=wp.float64),
+                   x: wp.array(dtype=vec2), probe: wp.array(dtype=wp.int32),
+                   out: wp.array(dtype=wp.float64)):
+        """One thread: out = [sums (3V), min det F (V), work + control work (V), x of the
+        probe vertices (2P)], so that a frame needs one small copy to the host."""
+        nv = min_det.shape[0]
+        for q in range(3 * nv):
+            out[q] = sums[q]
+        for s in range(nv):
+            out[3 * nv + s] = wp.float64(min_det[s])
+            w = work[s]
+            if control_work.shape[0] == nv:
+                w = w + control_work[s]
+            out[4 * nv + s] = w
+        for p in range(probe.shape[0]):
+            xp = x[probe[p]]
+            out[5 * nv + 2 * p] = wp.float64(xp[0])
+            out[5 * nv + 2 * p + 1] = wp.float64(xp[1])
+
     return SimpleNamespace(element_diagnostics=element_diagnostics,
-                           node_diagnostics=node_diagnostics)
+                           node_diagnostics=node_diagnostics, pack_frame=pack_frame)
 
 
 class Reductions:
-    """Device buffers and launches of the per-frame reductions of one model."""
+    """Device buffers and launches of the per-frame reductions of one model; ``probe_vertices``
+    (global indices) are read back with the sums, in one copy per frame."""
 
-    def __init__(self, model):
+    def __init__(self, model, probe_vertices=()):
         self.model = model
         self.kernels = make_diagnostic_kernels(model.precision, model.law, model.k.batched,
                                                model.deterministic)
@@ -101,10 +123,15 @@ class Reductions:
         self.min_det = wp.zeros(s, dtype=C, device=dev)
         self.energy_density = wp.zeros(model.triangle_count, dtype=C, device=dev)
         self.det_f = wp.zeros(model.triangle_count, dtype=C, device=dev)
+        self.probe = wp.array(np.asarray(probe_vertices, dtype=np.int32).reshape(-1),
+                              dtype=wp.int32, device=dev)
+        self.packed = wp.zeros(5 * s + 2 * len(self.probe), dtype=wp.float64, device=dev)
+        self._no_control = wp.zeros(0, dtype=wp.float64, device=dev)
 
-    def run(self, state, x0) -> SimpleNamespace:
-        """Reduce ``state``; returns per variant ``kinetic``, ``elastic``, ``gravity`` [J],
-        ``min_det_f`` (numpy [variant_count], float64)."""
+    def run(self, state, x0, control=None) -> SimpleNamespace:
+        """Reduce ``state``; returns per variant ``kinetic``, ``elastic``, ``gravity``,
+        ``work`` (tractions and ``control``) [J], ``min_det_f`` (numpy [variant_count],
+        float64) and ``probe_x`` [probe vertices, 2] m."""
         m, dev = self.model, self.model.device
         self.sums.zero_()
         self.min_det.fill_(np.inf)
@@ -118,6 +145,13 @@ class Reductions:
                               self.sums, self.min_det], device=dev)
         wp.launch(self.kernels.node_diagnostics, m.vertex_count,
                   inputs=[m.nodes, state.x, state.v, x0, self.sums], device=dev)
-        sums = self.sums.numpy().reshape(-1, 3)
+        cw = control.work if control is not None else self._no_control
+        wp.launch(self.kernels.pack_frame, 1, inputs=[self.sums, self.min_det, state.work, cw,
+                                                      state.x, self.probe, self.packed],
+                  device=dev)
+        out = self.packed.numpy()
+        s = m.variant_count
+        sums = out[:3 * s].reshape(-1, 3)
         return SimpleNamespace(kinetic=sums[:, 0], elastic=sums[:, 1], gravity=sums[:, 2],
-                               min_det_f=self.min_det.numpy().astype(np.float64))
+                               min_det_f=out[3 * s:4 * s], work=out[4 * s:5 * s],
+                               probe_x=out[5 * s:].reshape(-1, 2))

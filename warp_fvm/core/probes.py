@@ -21,8 +21,8 @@ class Probe:
         return Probe(self.point, tuple(v + by for v in self.vertices), self.weights)
 
     def displacement(self, x: np.ndarray, rest: np.ndarray, base: int = 0) -> np.ndarray:
-        """u [m], float64 [2], from positions ``x`` (row r holds vertex base + r) and rest
-        positions ``rest`` [n, 2]."""
+        """u [m], float64 [2], from positions ``x`` (indexed by vertex − ``base``: an array, or
+        a mapping of the probe's vertices) and rest positions ``rest`` [n, 2]."""
         terms = [w * (np.asarray(x[v - base], dtype=np.float64) - rest[v])
                  for v, w in zip(self.vertices, self.weights)]
         u = terms[0]

@@ -83,7 +83,7 @@ class Simulation:
         self.control = None  # a ``Control`` applied in every step, when a script sets one
         self.step_count = 0
         self.use_graph = solver.explicit if use_graph is None else (use_graph and solver.explicit)
-        self._reductions = Reductions(model)
+        self._reductions = Reductions(model, [v for p in self.probes for v in p.vertices])
         rest = model.state(x=model.rest, v=np.zeros_like(model.rest))
         self.round_off = round_off(model, model.initial_positions,
                                    self._reductions.run(rest, rest.x).elastic)
@@ -201,23 +201,17 @@ class Simulation:
     def frames(self) -> list[Frame]:
         """Diagnostics of every variant at the current step (one ``Frame`` each)."""
         m = self.model
-        r = self._reductions.run(self.state, self.x0)
+        r = self._reductions.run(self.state, self.x0, self.control)  # one copy to the host
         self._host.pop("psi", None)
         self._host.pop("det", None)
-        work = self.state.work.numpy()
-        if self.control is not None:
-            work = work + self.control.work.numpy()
-        if len(self.probes) == 1:  # copy only the probe's vertices
-            lo, hi = min(self.probes[0].vertices), max(self.probes[0].vertices) + 1
-            x = self.state.x[lo:hi].numpy()
-        else:
-            lo, x = 0, self.state.x.numpy()
-        frames = []
+        frames, row = [], 0
         for i, p in enumerate(self.probes):
-            u = p.displacement(x, m.rest, base=lo)
+            x = {v: r.probe_x[row + k] for k, v in enumerate(p.vertices)}
+            row += len(p.vertices)
+            u = p.displacement(x, m.rest)
             kinetic, elastic, gravity = (float(r.kinetic[i]), float(r.elastic[i]),
                                          float(r.gravity[i]))
-            w = float(work[i])
+            w = float(r.work[i])
             frames.append(Frame(self.step_count, self.time, kinetic, elastic, gravity, w,
                                 kinetic + elastic + gravity - w, float(r.min_det_f[i]),
                                 float(u[0]), float(u[1])))
