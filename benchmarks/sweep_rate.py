@@ -41,6 +41,8 @@ def main():
     common.add_timing(p, "14x4,50x12", repeats=3)
     p.add_argument("--ks", default="1,4,16,64")
     p.add_argument("--precision", default="float32")
+    p.add_argument("--stepping", default="auto", choices=("auto", "resident", "launches"),
+                   help="stepping of the batched and the one-by-one runs (default: auto)")
     a = p.parse_args()
     device = common.init_device(a.device)
     rows = []
@@ -52,10 +54,12 @@ def main():
             tris = sum(s.mesh.triangle_count for s in variants)
             work = tris * a.steps
             timing = (device, a.steps, a.repeats, a.min_seconds)
-            batched = work / timed([stacked_simulation(variants, device)], *timing)
-            single = work / timed([Simulation(s, device) for s in variants], *timing)
+            batched = work / timed([stacked_simulation(variants, device, stepping=a.stepping)],
+                                   *timing)
+            single = work / timed([Simulation(s, device, stepping=a.stepping)
+                                   for s in variants], *timing)
             rows.append(dict(**common.device_fields(device), precision=a.precision,
-                             cells=size, variants=k, triangles=tris, steps=a.steps,
+                             stepping=a.stepping, cells=size, variants=k, triangles=tris, steps=a.steps,
                              batched_triangle_steps_per_second=batched,
                              one_by_one_triangle_steps_per_second=single,
                              speedup=batched / single))

@@ -92,8 +92,11 @@ def test_resident_two_states(cpu):
 
 
 def test_resident_is_chosen_automatically_and_refused_where_it_cannot_run(cpu):
+    from warp_fvm.solvers.resident import CPU_RESIDENT
+
     small = build_model(wf.load_scene(SCENES / "cantilever_traction.toml"), "cpu")
-    assert make_solver(small).resident  # auto on the CPU
+    assert getattr(make_solver(small), "resident", False) == CPU_RESIDENT  # auto on the CPU
+    assert make_solver(small, stepping="resident").resident
     assert not getattr(make_solver(small, stepping="launches"), "resident", False)
     big = build_model(wf.load_scene(SCENES / "cantilever_traction.toml",
                                     ["mesh.cells=[100,50]"]), "cpu")  # 5151 vertices

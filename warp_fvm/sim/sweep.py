@@ -118,9 +118,10 @@ def check_variants(scenes: list[Scene]) -> None:
 
 
 # -- stacked simulation ------------------------------------------------------------------------
-def stacked_simulation(scenes: list[Scene], device=None,
-                       use_graph: bool | None = None) -> Simulation:
-    """One ``Simulation`` of the variants stacked into one model (``check_variants`` first)."""
+def stacked_simulation(scenes: list[Scene], device=None, use_graph: bool | None = None,
+                       stepping: str = "auto") -> Simulation:
+    """One ``Simulation`` of the variants stacked into one model (``check_variants`` first);
+    ``stepping`` as in ``solvers.make_solver``."""
     check_variants(scenes)
     builder = builder_from_scene(scenes[0])
     for scene in scenes[1:]:
@@ -129,7 +130,8 @@ def stacked_simulation(scenes: list[Scene], device=None,
     first = scenes[0]
     probes = [probe_at(s.mesh, s.probe).offset(int(model.vertex_offsets[i]))
               for i, s in enumerate(scenes)]
-    return Simulation.from_model(model, scene_solver(model, first), dt=first.time.dt,
+    return Simulation.from_model(model, scene_solver(model, first, stepping=stepping),
+                                 dt=first.time.dt,
                                  output_every=first.time.output_every, probes=probes,
                                  energy_growth=first.integrator.energy_growth,
                                  use_graph=use_graph, scene=first, name=first.name)

@@ -6,11 +6,11 @@ hundred triangles. Here one thread block per variant runs all the steps of an ou
 one launch, its forces accumulated in shared memory. The physics is that of the plain solvers
 (the same formulas in the same order: bit for bit on the CPU, to round-off on CUDA).
 
-``RESIDENT_CAPACITY`` bounds the vertices of one variant (the shared force tile: 48 KB, the
-static shared memory of a CUDA block); ``choose_stepping`` picks resident stepping for explicit
-solvers when the mesh fits, and on CUDA when a variant has at most ``CUDA_RESIDENT_ELEMENTS``
-force elements (beyond, one block per variant leaves the GPU underused and the grid-wide
-kernels win: measured in ``benchmarks/step_rate.py``).
+``CAPACITIES`` bound the vertices of one variant (the shared force tile: 48 KB, the static
+shared memory of a CUDA block); ``choose_stepping`` picks resident stepping for explicit
+solvers on CUDA when the mesh fits and a variant has at most ``CUDA_RESIDENT_ELEMENTS`` force
+elements (beyond, one block per variant leaves the GPU underused and the grid-wide kernels
+win), and not on the CPU (``CPU_RESIDENT``): both measured by ``benchmarks/step_rate.py``.
 """
 
 from __future__ import annotations
@@ -24,6 +24,9 @@ from .resident_kernels import make_resident_kernels
 SHARED_BYTES = 48 * 1024  # static shared memory of one CUDA block
 CAPACITIES = (256, 1024, 2048, 4096)  # tile sizes compiled (vertices per variant)
 CUDA_RESIDENT_ELEMENTS = 8192  # force elements per variant up to which CUDA runs resident
+# On the CPU a graph-replayed launch costs about 0.12 µs, so per-phase launches are as fast as
+# one resident launch (benchmarks/step_rate.py --stepping launches,resident): auto keeps them.
+CPU_RESIDENT = False
 STEPPINGS = ("auto", "resident", "launches")
 
 
@@ -60,7 +63,7 @@ def choose_stepping(model, method: str, stepping: str = "auto") -> bool:
     if model.device.is_cuda:
         elements = int(np.max(np.diff(_element_offsets(model))))
         return elements <= CUDA_RESIDENT_ELEMENTS
-    return True
+    return CPU_RESIDENT
 
 
 def _element_offsets(model) -> np.ndarray:
