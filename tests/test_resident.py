@@ -65,7 +65,7 @@ def test_resident_stacked_variants(cpu):
     scenes = [wf.load_scene(SCENES / "cantilever_traction.toml", [
         f"material.young={e}", f"mesh.cells=[{nx},4]", "time.duration=0.05"])
         for e, nx in ((1e5, 14), (2e5, 10), (1.5e5, 20))]
-    batch = stacked_simulation(scenes, cpu)
+    batch = stacked_simulation(scenes, cpu, stepping="resident")
     assert batch.solver.resident
     batch.step(50)
     for i, scene in enumerate(scenes):
