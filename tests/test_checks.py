@@ -163,3 +163,30 @@ def test_translation_invariance_in_mixed_and_float64_and_the_float32_loss(cpu):
         assert np.abs(far - near).max() < 1e-6 * np.abs(near).max(), precision
     near, far = history("float32", (0.0, 0.0)), history("float32", (1000.0, -500.0))
     assert np.abs(far - near).max() > 1e-4 * np.abs(near).max()  # float32: the loss is real
+
+
+def test_until_static_without_damping_chooses_it(cpu, tmp_path, capsys):
+    """No [damping]: c = 2 ω_1 from a Rayleigh estimate of the lowest frequency; the static
+    answer equals the one with a hand-tuned damping, for both strain schemes."""
+    from warp_fvm.io.scene_build import fundamental_omega
+
+    for scheme in ("triangle", "edge"):
+        base = ["time.until_static=true", "time.duration=20", 'precision="float64"',
+                f"scheme.strain={scheme}"]
+        auto = _run(load_scene(SCENES / "cantilever_traction.toml", base), tmp_path)
+        tuned = _run(load_scene(SCENES / "cantilever_traction.toml", base +
+                                ["damping.mass=12.0"]), tmp_path)
+        assert auto.at_rest and tuned.at_rest
+        assert auto.frames[-1].probe_uy == pytest.approx(tuned.frames[-1].probe_uy, rel=1e-4)
+    # The estimate: the lowest frequency of the 14 x 4 beam, Rayleigh's upper bound.
+    omega = fundamental_omega(load_scene(SCENES / "cantilever_traction.toml"))
+    assert 4.0 < omega < 6.0
+    code = main(["run", "cantilever_traction", "--set", "time.until_static=true", "--no-usd",
+                 "--no-plot", "--out", str(tmp_path / "o")])
+    assert code == 0 and "c = 2 ω_1" in capsys.readouterr().err
+
+
+def test_until_static_free_body_without_damping_is_refused(tmp_path, capsys):
+    code = main(["run", "free_compressed", "--set", "time.until_static=true", "--out",
+                 str(tmp_path / "o")])
+    assert code == 2 and "time.until_static" in capsys.readouterr().err

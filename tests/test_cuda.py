@@ -119,3 +119,40 @@ def test_cuda_control_force_and_state_swapping():
         results.append((s0.x.numpy(), control.work.numpy()[0]))
     np.testing.assert_allclose(results[1][0], results[0][0], rtol=0, atol=1e-10)
     assert results[1][1] == pytest.approx(results[0][1], rel=1e-9)
+
+
+@pytest.mark.parametrize("method", ["symplectic_euler", "verlet", "rk4"])
+@pytest.mark.parametrize("scheme", ["triangle", "edge"])
+def test_cuda_resident_matches_cpu(method, scheme):
+    """Block-resident stepping on the GPU (one block, forces in shared memory) agrees with the
+    CPU launch path to round-off, tractions switching off mid-run."""
+    scene = load_scene(SCENES / "traction_release.toml", ['precision="float64"',
+                       f"integrator.method={method}", f"scheme.strain={scheme}",
+                       "time.duration=0.3"])
+    cpu = Simulation(scene, "cpu", stepping="launches")
+    gpu = Simulation(scene, "cuda:0", stepping="resident")
+    assert gpu.solver.resident
+    for sim in (cpu, gpu):
+        for n in (7, 93, 100, 100):
+            sim.step(n)
+    np.testing.assert_allclose(gpu.positions(), cpu.positions(), rtol=0, atol=1e-9)
+    a, b = cpu.diagnostics(), gpu.diagnostics()
+    assert b.external_work == pytest.approx(a.external_work, rel=1e-9)
+    assert int(gpu.state.clock.numpy()[0]) == 300
+
+
+def test_cuda_resident_sweep_of_many_blocks():
+    """64 variants (64 blocks) in one resident launch per frame equal their CPU runs."""
+    from warp_fvm.sim.sweep import stacked_simulation
+
+    scenes = [load_scene(SCENES / "cantilever_traction.toml", ['precision="float64"',
+              f"material.young={1e5 * (1 + 0.01 * i)}", "time.duration=0.05"])
+              for i in range(64)]
+    batch = stacked_simulation(scenes, "cuda:0", stepping="resident")
+    batch.step(25)
+    batch.step(25)
+    assert int(batch.state.clock.numpy()[0]) == 50
+    for i in (0, 31, 63):
+        alone = Simulation(scenes[i], "cpu")
+        alone.step(50)
+        np.testing.assert_allclose(batch.positions(i), alone.positions(), rtol=0, atol=1e-9)

@@ -159,8 +159,12 @@ def test_damping_and_until_static_keys():
     s = parse_scene(beam(damping={"mass": 2.0}, time={"dt": 1e-3, "duration": 1.0,
                                                       "until_static": True}))
     assert s.damping == 2.0 and s.time.until_static and s.time.static_tolerance == 1e-5
-    with pytest.raises(SceneError, match="needs a \\[damping\\] section"):
-        parse_scene(beam(time={"dt": 1e-3, "duration": 1.0, "until_static": True}))
+    # Without [damping] the damping is chosen from the lowest frequency (issue: static answers
+    # without tuning); an explicit zero is refused.
+    assert parse_scene(beam(time={"dt": 1e-3, "duration": 1.0, "until_static": True})).damping_auto
+    with pytest.raises(SceneError, match="needs damping"):
+        parse_scene(beam(damping={"mass": 0.0}, time={"dt": 1e-3, "duration": 1.0,
+                                                      "until_static": True}))
     with pytest.raises(SceneError, match="damping.mass = -1.0: must be >= 0"):
         parse_scene(beam(damping={"mass": -1.0}))
     with pytest.raises(SceneError, match="time.until_static = 1: must be true or false"):

@@ -44,7 +44,7 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = parser().parse_args(argv)
-    install_log_handler()
+    install_log_handler(quiet=getattr(args, "quiet", False))
     try:
         return COMMANDS[args.command](args)
     except SceneError as err:

@@ -25,9 +25,11 @@ class StderrHandler(logging.Handler):
         print(f"{record.levelname.lower()}: {record.getMessage()}", file=sys.stderr)
 
 
-def install_log_handler() -> None:
-    """Route the ``warp_fvm`` logger's messages to stderr as ``level: message`` lines."""
+def install_log_handler(quiet: bool = False) -> None:
+    """Route the ``warp_fvm`` logger's messages to stderr as ``level: message`` lines: info
+    and up, or warnings and up when ``quiet``."""
     logger = logging.getLogger("warp_fvm")
+    logger.setLevel(logging.WARNING if quiet else logging.INFO)
     if not any(isinstance(h, StderrHandler) for h in logger.handlers):
         logger.addHandler(StderrHandler(logging.INFO))
         logger.propagate = False

@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .stability import stiffness_diagonal
+
 
 @dataclass(frozen=True)
 class RoundOff:
@@ -48,12 +50,7 @@ def diagonal_stiffness(model) -> np.ndarray:
         eg = model.edge_geometry
         area, grad, vertices = eg.area, eg.grad, eg.vertices
         lam, mu = model.lam_e[eg.triangle], model.mu_e[eg.triangle]
-    k = area[:, None, None] * ((lam + mu)[:, None, None] * grad**2 +
-                               (mu[:, None] * np.sum(grad**2, axis=2))[:, :, None])
-    out = np.zeros((model.vertex_count, 2))
-    for d in range(2):
-        out[:, d] = np.bincount(vertices.ravel(), k[:, :, d].ravel(), model.vertex_count)
-    return out
+    return stiffness_diagonal(vertices, grad, area, lam, mu, model.vertex_count)
 
 
 def round_off(model, positions: np.ndarray, rest_energy: np.ndarray) -> RoundOff:

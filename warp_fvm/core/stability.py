@@ -114,6 +114,50 @@ def mesh_omega_max(mesh, material, fixed: np.ndarray, scheme: str = "triangle") 
     return omega_max_of(apply, mass, ~np.asarray(fixed))
 
 
+def stiffness_diagonal(vertices: np.ndarray, grad: np.ndarray, area: np.ndarray,
+                       lam: np.ndarray, mu: np.ndarray, n: int) -> np.ndarray:
+    """Diagonal of the rest stiffness [N/m], shape [n, 2]: K_qq,dd = Σ_e A_e ((λ + μ) b_q,d² +
+    μ |b_q|²) over the elements e (triangles, or edge domains) with vertices [E, m], shape
+    gradients b [E, m, 2] (∇N = −g/A for a triangle), areas A [E] and λ, μ per element."""
+    k = area[:, None, None] * ((lam + mu)[:, None, None] * grad**2 +
+                               (mu[:, None] * np.sum(grad**2, axis=2))[:, :, None])
+    out = np.zeros((n, 2))
+    for d in range(2):
+        out[:, d] = np.bincount(vertices.ravel(), k[:, :, d].ravel(), n)
+    return out
+
+
+def omega_fundamental(apply, diagonal: np.ndarray, mass: np.ndarray, free: np.ndarray,
+                      load: np.ndarray, rtol: float = 1e-8, max_iterations: int = 200_000
+                      ) -> float:
+    """The lowest angular frequency [rad/s] by Rayleigh's method: solve K u = f for the load f
+    [n, 2] (Jacobi-preconditioned CG over the free vertices, ``apply(u) -> K u``), then
+    ω² = uᵀ K u / uᵀ M u = uᵀ f / Σ M |u|², an upper bound of ω_min² that is close when the
+    static shape resembles the first mode (a cantilever under its weight: within 1 %)."""
+    mask = np.asarray(free)[:, None].astype(float)
+    b = load * mask
+    inv = np.where(mask > 0, 1.0 / np.maximum(diagonal, np.finfo(float).tiny), 0.0)
+    u = np.zeros_like(b)
+    r = b.copy()
+    z = inv * r
+    p = z.copy()
+    rz = float(np.vdot(r, z))
+    stop = rtol * float(np.linalg.norm(b))
+    for _ in range(max_iterations):
+        if np.linalg.norm(r) <= stop:
+            break
+        q = apply(p) * mask
+        alpha = rz / float(np.vdot(p, q))
+        u += alpha * p
+        r -= alpha * q
+        z = inv * r
+        rz, old = float(np.vdot(r, z)), rz
+        p = z + (rz / old) * p
+    energy = float(np.vdot(u, b))
+    inertia = float(np.sum(mass[:, None] * u**2))
+    return float(np.sqrt(energy / inertia)) if inertia > 0 and energy > 0 else 0.0
+
+
 POWER_ITERATION_MAX_TRIANGLES = 20_000  # beyond: the element bound (about 10% conservative)
 
 

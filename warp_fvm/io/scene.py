@@ -87,6 +87,7 @@ class Scene:
     integrator: Integrator = Integrator()
     dt_auto: bool = False  # time.dt was "auto" (resolved from the critical step)
     scheme: str = "triangle"  # [scheme] strain: "triangle" (the seed's) or "edge" (smoothed)
+    damping_auto: bool = False  # until_static without [damping]: c = 2 ω_1 (scene_build.py)
     raw: dict = field(repr=False, compare=False, default_factory=dict)
 
 
@@ -205,9 +206,10 @@ def parse_scene(data: dict, source: str = "<scene>", default_name: str = "scene"
     if d is not None:
         damping = d.number("mass", ge=0)
         d.finish()
-    if time.until_static and damping == 0.0:
-        raise t.error("until_static", "needs a [damping] section: an undamped body never "
-                      "comes to rest", True)
+    damping_auto = time.until_static and d is None  # chosen from the lowest frequency
+    if time.until_static and d is not None and damping == 0.0:
+        raise t.error("until_static", "needs damping: an undamped body never comes to rest "
+                      "(leave out [damping] to have it chosen)", True)
 
     gravity = None
     g = root.table("gravity")
@@ -245,7 +247,7 @@ def parse_scene(data: dict, source: str = "<scene>", default_name: str = "scene"
     root.finish()
     return Scene(name, source, precision, mesh, origin, material, time, gravity, tuple(fixed),
                  tuple(tractions), stretch, velocity, probe, damping, integrator, dt_auto,
-                 scheme=scheme, raw=raw)
+                 scheme=scheme, damping_auto=damping_auto, raw=raw)
 
 
 def check_steps(time: Time, source: str) -> None:

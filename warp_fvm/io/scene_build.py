@@ -9,6 +9,7 @@ step of the scene's explicit method.
 
 from __future__ import annotations
 
+import logging
 from dataclasses import replace
 
 import numpy as np
@@ -18,6 +19,8 @@ from ..core.builder import ModelBuilder
 from ..errors import SceneError
 from ..solvers import NewtonOptions, make_solver
 from .scene import Scene, check_steps
+
+log = logging.getLogger("warp_fvm")
 
 
 def builder_from_scene(scene: Scene) -> ModelBuilder:
@@ -47,9 +50,55 @@ def scene_omega_max(scene: Scene) -> float:
     return stability.mesh_omega_max(scene.mesh, scene.material, fixed_mask(scene), scene.scheme)
 
 
+def fundamental_omega(scene: Scene) -> float:
+    """The lowest angular frequency ω_1 [rad/s] of the scene's body at rest, by Rayleigh's
+    method on the static shape under its loads (gravity and every traction; a uniform downward
+    load when it has none): ``stability.omega_fundamental``. float64 numpy."""
+    from ..core.edges import edge_geometry, edge_stiffness_apply
+    from ..core.geometry import dual_geometry
+
+    mesh, geometry = scene.mesh, dual_geometry(scene.mesh)
+    lam, mu = scene.material.lame()
+    mass = scene.material.density * geometry.dual_area
+    if scene.scheme == "edge":
+        eg = edge_geometry(mesh.triangles, geometry)
+        lk, mk = np.full(eg.edge_count, lam), np.full(eg.edge_count, mu)
+        apply = (lambda u: edge_stiffness_apply(eg, lk, mk, u))
+        diag = stability.stiffness_diagonal(eg.vertices, eg.grad, eg.area, lk, mk,
+                                            mesh.vertex_count)
+    else:
+        lt, mt = np.full(mesh.triangle_count, lam), np.full(mesh.triangle_count, mu)
+        apply = (lambda u: stability.stiffness_apply(geometry, mesh.triangles, lam, mu, u))
+        diag = stability.stiffness_diagonal(mesh.triangles, -geometry.corner /
+                                            geometry.triangle_area[:, None, None],
+                                            geometry.triangle_area, lt, mt, mesh.vertex_count)
+    load = np.zeros((mesh.vertex_count, 2))
+    if scene.gravity is not None:
+        load += mass[:, None] * np.asarray(scene.gravity)
+    for tr in scene.tractions:
+        edges = mesh.sides[tr.side]
+        length = np.linalg.norm(mesh.vertices[edges[:, 1]] - mesh.vertices[edges[:, 0]], axis=1)
+        for end in (0, 1):
+            np.add.at(load, edges[:, end], 0.5 * length[:, None] * np.asarray(tr.value))
+    if not np.any(load):
+        load[:, 1] = -mass
+    return stability.omega_fundamental(apply, diag, mass, ~fixed_mask(scene), load)
+
+
 def resolve(scene: Scene) -> Scene:
     """The scene with ``time.dt = "auto"`` replaced by safety × the predicted critical step
-    (unchanged if dt was given); SceneError if the duration then holds no whole step."""
+    (unchanged if dt was given; SceneError if the duration then holds no whole step), and,
+    for ``time.until_static`` without ``[damping]``, the damping c = 2 ω_1 that critically
+    damps the lowest mode (``fundamental_omega``)."""
+    if scene.damping_auto:
+        if not scene.fixed:
+            raise SceneError("needs [damping] for a free body (no lowest frequency to damp)",
+                             scene.source, "time.until_static", True)
+        omega = fundamental_omega(scene)
+        log.info("%s: time.until_static without [damping]: c = 2 ω_1 = %.4g 1/s (lowest "
+                 "frequency %.4g Hz, Rayleigh estimate)", scene.source, 2.0 * omega,
+                 omega / (2.0 * np.pi))
+        scene = replace(scene, damping=2.0 * omega, damping_auto=False)
     if scene.time.dt is not None:
         return scene
     omega = scene_omega_max(scene)

@@ -250,14 +250,19 @@ class Simulation:
         return float(np.linalg.norm(elastic + load)), float(scale)
 
     def residual_floor(self) -> float:
-        """Round-off level of ‖f_elastic‖ [N] over the free vertices: 10 × the norm of the
-        elastic forces the model computes for its own rest shape (exactly zero in exact
-        arithmetic; positions stored in the state precision, forces in the compute one)."""
+        """Round-off level of ‖f_elastic‖ [N] over the free vertices, times 10: the norm of
+        the elastic forces the model computes for its own rest shape (zero in exact arithmetic:
+        positions stored in the state precision), plus the rounding of the current stresses,
+        ε_compute ‖Σ_e |P_e| |g_i^e|‖ (each vertex sums forces much larger than their net)."""
+        m = self.model
+        free = ~m.fixed_mask
         if self._floor is None:
-            free = ~self.model.fixed_mask
-            noise = np.linalg.norm(self.model.elastic_forces(self.model.rest)[free])
-            self._floor = 10.0 * float(noise)
-        return self._floor
+            self._floor = float(np.linalg.norm(m.elastic_forces(m.rest)[free]))
+        P = np.linalg.norm(self.fields().P, axis=(1, 2))  # Frobenius norm per triangle [Pa]
+        g = np.linalg.norm(m.geometry.corner, axis=2)  # |g_i^e| [m], [T, 3]
+        size = np.bincount(m.triangles.ravel(), (P[:, None] * g).ravel(), m.vertex_count)
+        eps = float(np.finfo(m.precision.compute_np).eps)
+        return 10.0 * (self._floor + eps * float(np.linalg.norm(size[free])))
 
     def at_rest(self, frame: Frame, tolerance: float) -> bool:
         """Static: kinetic/elastic energy below ``tolerance`` and the out-of-balance force below
