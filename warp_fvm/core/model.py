@@ -262,19 +262,6 @@ class Model:
         self.launch_forces(x, f)
         return f.numpy().astype(np.float64)
 
-    def force_noise(self, length: float) -> float:
-        """Round-off level of one vertex's elastic force [N] when coordinates are of size
-        ``length`` [m]: (λ + 2μ) (ε_state length + (ε_compute − ε_state) h), h the longest edge.
-        Positions stored absolutely carry ε_state |x| per vertex; a coarser compute precision
-        adds ε_compute per entry of F (times h through the corner vectors)."""
-        eps_s = float(np.finfo(self.precision.state_np).eps)
-        eps_c = float(np.finfo(self.precision.compute_np).eps)
-        stiffness = float(np.max(self.lam_e + 2.0 * self.mu_e))
-        X, T = self.rest, self.triangles
-        edge = float(max(np.linalg.norm(X[T[:, (c + 1) % 3]] - X[T[:, c]], axis=1).max()
-                         for c in range(3)))
-        return stiffness * (eps_s * length + (eps_c - eps_s) * edge)
-
     # -- stability -----------------------------------------------------------------------------
     @functools.cached_property
     def variant_omega_max(self) -> list[float]:

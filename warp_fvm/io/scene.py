@@ -59,6 +59,7 @@ class Integrator:
     max_newton: int = 25  # implicit: Newton iterations per step
     linear_solver: str = "cg"  # implicit: "cg" (GMRES fallback) or "gmres"
     max_linear: int = 1000  # implicit: Krylov iterations per Newton step
+    preconditioner: str = "fsai"  # implicit: "fsai" or "jacobi"
 
     @property
     def explicit(self) -> bool:
@@ -178,7 +179,8 @@ def parse_scene(data: dict, source: str = "<scene>", default_name: str = "scene"
         tolerance=i.number("tolerance", 1e-8, gt=0, lt=1),
         max_newton=i.integer("max_newton", 25, ge=1),
         linear_solver=i.choice("linear_solver", LINEAR_SOLVERS, "cg"),
-        max_linear=i.integer("max_linear", 1000, ge=1))
+        max_linear=i.integer("max_linear", 1000, ge=1),
+        preconditioner=i.choice("preconditioner", ("fsai", "jacobi"), "fsai"))
     i.finish()
 
     t = root.table("time", required=True)

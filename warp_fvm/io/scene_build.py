@@ -119,7 +119,8 @@ def build_model(scene: Scene, device=None, *, deterministic: bool = False):
 def newton_options(scene: Scene) -> NewtonOptions:
     i = scene.integrator
     return NewtonOptions(tolerance=i.tolerance, max_newton=i.max_newton,
-                         linear_solver=i.linear_solver, max_linear=i.max_linear)
+                         linear_solver=i.linear_solver, max_linear=i.max_linear,
+                         preconditioner=i.preconditioner)
 
 
 def scene_solver(model, scene: Scene, assembly: str = "atomic", stepping: str = "auto"):

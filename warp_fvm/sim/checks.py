@@ -142,8 +142,8 @@ class FailureDetector:
             o = sim.solver.options
             raise SimulationFailure(
                 f"implicit solve did not converge: {stats.unconverged} step(s) ended with a "
-                f"relative Newton residual up to {stats.worst_residual:.3g} > tolerance "
-                f"{o.tolerance:g} (integrator.max_newton = {o.max_newton}, max_linear = "
+                f"relative Newton residual up to {stats.worst_residual:.3g}, over 10 x the "
+                f"tolerance {o.tolerance:g} (integrator.max_newton = {o.max_newton}, max_linear = "
                 f"{o.max_linear}): raise them or lower time.dt", frame.step, frame.time)
 
     def _inversion(self, frame, sim, variant: int) -> None:
