@@ -4,9 +4,12 @@
         [--quick]
 
 Runs, writing ``<out>/<script>_<tag>.*`` (tag default: the device kind, e.g. ``cpu``, ``cuda``):
-step_rate.py (atomic, gather, float64), compare.py (ours, numpy, Newton if importable, the
-bandwidth floor), determinism.py, sweep_rate.py and pareto.py (into ``<out>/pareto_<tag>/``).
-``--quick`` uses small sizes only (a smoke test of the pipeline, minutes on a CPU).
+step_rate.py (atomic, gather, float64, resident against launches), compare.py (ours, numpy,
+Newton if importable, the bandwidth floor), determinism.py, sweep_rate.py (resident and
+launches), precision.py (the cost of each precision) and pareto.py (into
+``<out>/pareto_<tag>/``). ``--only step_rate,sweep_rate`` runs those parts (names: the keys of
+``runs``), so that a limited GPU lease can split the campaign. ``--quick`` uses small sizes
+only (a smoke test of the pipeline, minutes on a CPU).
 """
 
 import subprocess
@@ -21,6 +24,7 @@ HERE = Path(__file__).resolve().parent
 def main():
     p = common.parser(__doc__, quick="small sizes only (a smoke test)", out=HERE / "results")
     p.add_argument("--tag", default=None, help="file name tag (default: the device kind)")
+    p.add_argument("--only", default=None, help="comma-separated parts to run (default: all)")
     a = p.parse_args()
     tag = a.tag or a.device.split(":")[0]
     gpu = not a.device.startswith("cpu")
@@ -33,21 +37,36 @@ def main():
     out = a.out
     out.mkdir(parents=True, exist_ok=True)
     d = ["--device", a.device]
-    runs = [
-        ["step_rate.py", *d, "--sizes", sizes, "--csv", out / f"step_rate_{tag}_atomic.csv"],
-        ["step_rate.py", *d, "--sizes", sizes, "--assembly", "gather",
-         "--csv", out / f"step_rate_{tag}_gather.csv"],
-        ["step_rate.py", *d, "--sizes", sizes, "--precision", "float64",
-         "--csv", out / f"step_rate_{tag}_f64.csv"],
-        ["compare.py", *d, "--sizes", sizes, "--csv", out / f"compare_{tag}.csv",
-         "--png", out / f"compare_{tag}.png"],
-        ["determinism.py", *d, "--cells", big, "--steps", "300" if a.quick else "3000"],
-        ["sweep_rate.py", *d, "--ks", "1,4" if a.quick else "1,4,16,64",
-         "--csv", out / f"sweep_rate_{tag}.csv"],
-        ["pareto.py", *d, "--out", out / f"pareto_{tag}", *(["--quick"] if a.quick else [])],
-    ]
+    small = "14x4,50x12" if a.quick else "14x4,50x12,100x25"
+    ks = "1,4" if a.quick else ("1,16,256" if gpu else "1,4,16,64")
+    runs = {
+        "step_rate": ["step_rate.py", *d, "--sizes", sizes,
+                      "--csv", out / f"step_rate_{tag}_atomic.csv"],
+        "resident": ["step_rate.py", *d, "--sizes", small, "--stepping", "launches,resident",
+                     "--steps", "1000", "--csv", out / f"step_rate_{tag}_resident.csv"],
+        "gather": ["step_rate.py", *d, "--sizes", sizes, "--assembly", "gather",
+                   "--csv", out / f"step_rate_{tag}_gather.csv"],
+        "float64": ["step_rate.py", *d, "--sizes", sizes, "--precision", "float64",
+                    "--csv", out / f"step_rate_{tag}_f64.csv"],
+        "compare": ["compare.py", *d, "--sizes", sizes, "--csv", out / f"compare_{tag}.csv",
+                    "--png", out / f"compare_{tag}.png"],
+        "determinism": ["determinism.py", *d, "--cells", big,
+                        "--steps", "300" if a.quick else "3000"],
+        "sweep_rate": ["sweep_rate.py", *d, "--ks", ks, "--stepping", "launches",
+                       "--csv", out / f"sweep_rate_{tag}_launches.csv"],
+        "sweep_resident": ["sweep_rate.py", *d, "--ks", ks, "--stepping", "resident",
+                           "--csv", out / f"sweep_rate_{tag}_resident.csv"],
+        "precision": ["precision.py", *d, "--skip-drift", *(["--quick"] if a.quick else []),
+                      "--out", out / "precision"],
+        "pareto": ["pareto.py", *d, "--out", out / f"pareto_{tag}",
+                   *(["--quick"] if a.quick else [])],
+    }
+    chosen = a.only.split(",") if a.only else list(runs)
+    unknown = [name for name in chosen if name not in runs]
+    if unknown:
+        p.error(f"unknown parts {unknown}; choose from {', '.join(runs)}")
     failed = []
-    for args in runs:
+    for args in (runs[name] for name in chosen):
         cmd = [sys.executable, str(HERE / args[0]), *map(str, args[1:])]
         print(f"\n$ {' '.join(cmd)}", flush=True)
         with open(out / f"{Path(args[0]).stem}_{tag}.log", "a") as log:

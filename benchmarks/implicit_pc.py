@@ -1,0 +1,57 @@
+"""Preconditioners of the implicit solvers: Krylov iterations and wall time per step.
+
+The CSM beam of ``precision.py`` (0.35 m × 0.02 m StVK, 2800 triangles, clamped, g = 2 m/s²)
+with implicit Euler at dt = 0.01 s (250 × the explicit limit) in float64, ten steps from rest,
+for ``integrator.preconditioner`` = jacobi and fsai (and the triangle and edge schemes).
+
+    python benchmarks/implicit_pc.py [--device cpu] [--steps 10] [--csv out/implicit_pc.csv]
+"""
+
+import time
+
+import common
+from warp_fvm import Simulation, parse_scene
+
+
+def scene(preconditioner: str, strain: str, cells=(140, 10)) -> dict:
+    return {"name": "csm_implicit", "precision": "float64",
+            "mesh": {"shape": "rectangle", "length": 0.35, "height": 0.02,
+                     "origin": [0.25, 0.19], "cells": list(cells), "diagonal": "alternate"},
+            "material": {"young": 1.4e6, "poisson": 0.4, "density": 1000.0},
+            "time": {"dt": 0.01, "duration": 1.0, "output_every": 1},
+            "integrator": {"method": "implicit_euler", "max_linear": 20000,
+                           "preconditioner": preconditioner},
+            "scheme": {"strain": strain},
+            "gravity": {"acceleration": [0.0, -2.0]}, "fixed": [{"side": "left"}]}
+
+
+def main():
+    p = common.parser(__doc__, csv_file="implicit_pc.csv")
+    p.add_argument("--steps", type=int, default=10)
+    a = p.parse_args()
+    device = common.init_device(a.device)
+    table = common.Table(("scheme", 9, ""), ("preconditioner", 15, ""),
+                         ("Newton/step", 12, ".2f"), ("Krylov/step", 12, ".0f"),
+                         ("s/step", 9, ".3f"), ("probe uy [m]", 14, ".8f"))
+    print(f"device {common.describe(device)}; {a.steps} implicit Euler steps of dt = 0.01 s")
+    print(table.header())
+    rows = []
+    for strain in ("triangle", "edge"):
+        for pc in ("jacobi", "fsai"):
+            sim = Simulation(parse_scene(scene(pc, strain)), device)
+            start = time.perf_counter()
+            sim.step(a.steps)
+            wall = (time.perf_counter() - start) / a.steps
+            st = sim.solver.stats
+            uy = sim.diagnostics().probe_uy
+            rows.append(dict(**common.device_fields(device), scheme=strain, preconditioner=pc,
+                             newton_per_step=st.newton / st.steps,
+                             krylov_per_step=st.linear / st.steps, seconds_per_step=wall,
+                             probe_uy=uy))
+            print(table.row(strain, pc, st.newton / st.steps, st.linear / st.steps, wall, uy),
+                  flush=True)
+    print(f"wrote {common.write_csv(a.csv, rows)}")
+
+
+if __name__ == "__main__":
+    main()
