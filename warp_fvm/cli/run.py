@@ -60,6 +60,11 @@ def add_parsers(sub) -> None:
     run.add_argument("--usd-color", default="none", metavar="FIELD",
                      help="add a per-face displayColor to the stage from energy, von_mises or "
                           "det_f (viridis over the field's range across the run; default: none)")
+    run.add_argument("--usd-fps", type=float, default=None, metavar="F",
+                     help="output frames per simulated second (24, 30, 60, ...): sets the output "
+                          "stride to the whole number of steps nearest 1 / (F dt) in place of "
+                          "time.output_every, and warns when dt cannot give F exactly (the stage "
+                          "always plays at real speed); scene key time.usd_fps")
     run.add_argument("--vtk", action="store_true",
                      help="also write a ParaView time series: DIR/vtk/frame_NNNN.vtu and "
                           "DIR/<name>.pvd (displacement, velocity, energy density, stress)")
@@ -115,7 +120,10 @@ def cmd_run(args) -> int:
     if args.usd_color not in ("none", *FIELDS):
         raise SceneError(f"unknown field (choose none, {', '.join(FIELDS)})", "--usd-color",
                          None, args.usd_color)
-    scene = load_scene(args.scene, args.overrides)
+    if args.usd_fps is not None and not (0.0 < args.usd_fps < float("inf")):
+        raise SceneError("must be a finite number > 0 [frames per simulated second]",
+                         "--usd-fps", None, args.usd_fps)
+    scene = load_scene(args.scene, args.overrides, usd_fps=args.usd_fps)
     if args.assembly == "gather" and scene.integrator.method != "symplectic_euler":
         raise SceneError(f"is implemented for symplectic_euler only, not "
                          f"{scene.integrator.method}", "--assembly", None, "gather")

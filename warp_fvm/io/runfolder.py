@@ -1,9 +1,11 @@
 """Read back a finished (or interrupted) run folder: its scene, model and USD frames.
 
 The scene is rebuilt from ``DIR/run.json`` (as run, after ``--set`` overrides); positions and
-velocities come from the time samples of ``DIR/<name>.usd``. Frame k is the k-th time sample of the
-points, which is row k of series.csv (step k × output_every) unless frames were skipped because
-the state was not finite.
+velocities come from the time samples of ``DIR/<name>.usd`` (its value clips composed by USD).
+Frame k is the k-th time sample of the points, which is row k of series.csv (step k ×
+output_every, time code k) unless frames were skipped because the state was not finite; its
+time and step are the stage's ``warp_fvm:time`` and ``warp_fvm:step`` samples (time code / fps
+and time / dt for stages written before they existed).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import numpy as np
 from . import checkpoint as ckpt
 from ..errors import SceneError
 from .scene import Scene, parse_scene
+from .usd import STEP_ATTR, TIME_ATTR
 
 
 class RunFolder:
@@ -39,6 +42,7 @@ class RunFolder:
         prim = self.stage.GetDefaultPrim().GetChildren()[0]
         mesh = UsdGeom.Mesh(prim)
         self._points, self._velocities = mesh.GetPointsAttr(), mesh.GetVelocitiesAttr()
+        self._time, self._step = prim.GetAttribute(TIME_ATTR), prim.GetAttribute(STEP_ATTR)
         self.time_codes: list[float] = list(self._points.GetTimeSamples())
         self.fps = self.stage.GetTimeCodesPerSecond()
         if not self.time_codes:
@@ -70,14 +74,20 @@ class RunFolder:
 
     def time(self, frame: int) -> float:
         """Simulated time of a frame [s]."""
-        return self.time_codes[self.check_frame(frame)] / self.fps
+        tc = self.time_codes[self.check_frame(frame)]
+        if self._time and self._time.HasAuthoredValue():
+            return float(self._time.Get(tc))
+        return tc / self.fps
 
     def step(self, frame: int) -> int:
+        tc = self.time_codes[self.check_frame(frame)]
+        if self._step and self._step.HasAuthoredValue():
+            return int(self._step.Get(tc))
         return int(round(self.time(frame) / self.dt))
 
     def frame_of_step(self, step: int, key: str = "--steps") -> int:
         """The frame written at ``step``; ``SceneError`` if none was."""
-        steps = [int(round(tc / self.fps / self.dt)) for tc in self.time_codes]
+        steps = [self.step(k) for k in range(self.frame_count)]
         if step not in steps:
             raise SceneError(f"no frame was written at this step (every "
                              f"{self.scene.time.output_every} steps, up to {steps[-1]})",

@@ -37,6 +37,7 @@ class Time:
     output_every: int  # steps per output frame
     until_static: bool = False  # stop once at rest (dynamic relaxation); duration is the limit
     static_tolerance: float = 1e-5  # relative residual force and kinetic energy at rest
+    usd_fps: float | None = None  # asked output frames per simulated second (sets output_every)
 
     @property
     def steps(self) -> int:
@@ -44,6 +45,19 @@ class Time:
         if self.dt is None:
             raise ValueError("time.dt = 'auto' is not resolved yet (scene_build.resolve)")
         return max(1, int(round(self.duration / self.dt)))
+
+    @property
+    def frames_per_second(self) -> float:
+        """Output frames per simulated second, 1 / (dt × output_every): the stage's rate."""
+        if self.dt is None:
+            raise ValueError("time.dt = 'auto' is not resolved yet (scene_build.resolve)")
+        return 1.0 / (self.dt * self.output_every)
+
+
+def stride_for_fps(dt: float, fps: float) -> int:
+    """output_every giving the frame rate nearest ``fps`` [1/s] with step ``dt`` [s]: the
+    nearest whole number of steps per frame, at least 1."""
+    return max(1, int(round(1.0 / (fps * dt))))
 
 
 LINEAR_SOLVERS = ("cg", "gmres")
@@ -185,14 +199,20 @@ def parse_scene(data: dict, source: str = "<scene>", default_name: str = "scene"
             raise t.error("dt", f"'auto' picks an explicit step; give a number for "
                           f"{integrator.method}", "auto")
         t.data = dict(t.data, dt=1.0)  # placeholder: resolved with the model (scene_build.py)
+    if "usd_fps" in t.data and "output_every" in t.data:
+        raise t.error("usd_fps", "sets output_every: give one of time.usd_fps and "
+                      "time.output_every", t.data["usd_fps"])
+    usd_fps = t.number("usd_fps", gt=0) if "usd_fps" in t.data else None
     time = Time(t.number("dt", gt=0), t.number("duration", gt=0),
                 t.integer("output_every", 10, ge=1), t.boolean("until_static", False),
-                t.number("static_tolerance", 1e-5, gt=0, lt=1))
+                t.number("static_tolerance", 1e-5, gt=0, lt=1), usd_fps)
     t.finish()
     if dt_auto:
         time = replace(time, dt=None)
     else:
         check_steps(time, source)
+        if usd_fps is not None:
+            time = replace(time, output_every=stride_for_fps(time.dt, usd_fps))
 
     damping = 0.0
     d = root.table("damping")
@@ -264,8 +284,9 @@ def builtin_scenes() -> list[str]:
     return sorted(p.stem for p in BUILTIN_DIR.glob("*.toml"))
 
 
-def load_scene(path: str | Path, overrides=()) -> Scene:
-    """Read, override (``KEY=VALUE`` strings) and validate a scene file."""
+def load_scene(path: str | Path, overrides=(), *, usd_fps: float | None = None) -> Scene:
+    """Read, override (``KEY=VALUE`` strings) and validate a scene file. ``usd_fps`` [1/s]
+    (``--usd-fps``) sets ``time.usd_fps`` in place of the file's ``time.output_every``."""
     path = resolve_scene_path(path)
     source = str(path)
     try:
@@ -281,6 +302,11 @@ def load_scene(path: str | Path, overrides=()) -> Scene:
         raise SceneError(f"invalid TOML: {exc}", source) from None
     for assignment in overrides:
         apply_override(data, assignment)
+    if usd_fps is not None:
+        time = data.get("time")
+        if isinstance(time, dict):
+            time.pop("output_every", None)
+            time["usd_fps"] = usd_fps
     return parse_scene(data, source, default_name=path.stem)
 
 

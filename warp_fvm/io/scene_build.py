@@ -4,7 +4,7 @@ The scene loader is one client of ``ModelBuilder``: mesh and material as parsed,
 ``[[fixed]]`` sides, the ``[[traction]]`` loads, ``[damping]``, ``[gravity]`` and the initial
 condition x(0) = origin + stretch ⊙ (X − origin), v(0) = velocity (fixed vertices at rest at
 X). ``resolve`` turns ``time.dt = "auto"`` into ``integrator.safety`` × the predicted critical
-step of the scene's explicit method.
+step of the scene's explicit method (and ``time.usd_fps`` into the output stride of that step).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from ..core import stability
 from ..core.builder import ModelBuilder
 from ..errors import SceneError
 from ..solvers import NewtonOptions, make_solver
-from .scene import Scene, check_steps
+from .scene import Scene, check_steps, stride_for_fps
 
 
 def builder_from_scene(scene: Scene) -> ModelBuilder:
@@ -59,6 +59,8 @@ def resolve(scene: Scene) -> Scene:
                          scene.source, "time.dt", "auto")
     time = replace(scene.time, dt=dt)
     check_steps(time, scene.source)
+    if time.usd_fps is not None:
+        time = replace(time, output_every=stride_for_fps(dt, time.usd_fps))
     return replace(scene, time=time)
 
 

@@ -1,101 +1,60 @@
-"""USD animation of the deformed mesh (``pxr`` is imported only when a writer is made).
+"""USD animation of the deformed mesh, streamed (``pxr`` is imported only when a writer is made).
 
 The stage holds one ``UsdGeom.Mesh`` at ``/World/<name>``: topology at the default time; points,
-extent, velocities and the per-face primvar ``elasticEnergyDensity`` [J/m²] sampled at each
-output frame. Time code = simulated time × frames per simulated second, and
-timeCodesPerSecond = framesPerSecond = output frames per simulated second, so the stage plays at
-real speed (time code k = output frame k when the run length is a multiple of ``output_every``).
-upAxis is Y, metersPerUnit 1.
+extent, velocities, the per-face primvar ``elasticEnergyDensity`` [J/m²] and the custom
+attributes ``warp_fvm:time`` (simulated time [s], double) and ``warp_fvm:step`` (step, int)
+sampled at each output frame. upAxis is Y, metersPerUnit 1.
 
-Flat (``thickness = 0``, the default): the mesh's own triangles and vertices, z = 0,
-``doubleSided``. A slab (``thickness = T > 0``, for renderers): 2n points, the bottom layer
-(vertex i, z = −T/2) then the top layer (vertex n + i, z = +T/2); faces in the order top
-triangles [T faces, as in the mesh], bottom triangles (reversed), then one quad per boundary
-edge (the side walls); every face is wound counter-clockwise seen from outside (right-handed
-orientation: the normals point out of the closed slab), so ``doubleSided`` is off. Per-face
-primvars hold one value per face, the wall of a boundary edge taking the value of its triangle.
+Time: output frame k (row k of series.csv: step k × output_every, t = 0 is frame 0) is sampled
+at the integer time code k, and timeCodesPerSecond = framesPerSecond = output frames per
+simulated second, 1 / (dt × output_every), so the stage plays at real speed; startTimeCode 0,
+endTimeCode the last frame. When the run's steps are not a multiple of ``output_every`` the last
+(partial) frame takes the next integer code; its exact time is in ``warp_fvm:time``.
 
+Streaming: the top-level file ``<name>.usd`` (binary crate, small) holds the topology and the clips
+metadata; the frames live in ``<name>_clips/`` as chunk layers of about 16 MB (``usd_clips.py``),
+so memory stays flat, each save writes at most one chunk, and a killed run keeps every saved
+chunk. ``flatten(path, out)`` (as ``usdcat --flatten``) makes one self-contained file.
+
+Flat (``thickness = 0``, the default) or an extruded slab (``thickness > 0``): ``usd_layout.py``.
 ``color_field`` (``energy``, ``von_mises`` or ``det_f``, see ``fields.FIELDS``) adds the
-``displayColor`` primvar (per face, viridis, converted to linear RGB) over the field's range
-across all frames (recoloured on ``close()``; while running, over the range so far). The field is
-also stored as a per-face primvar: ``elasticEnergyDensity`` [J/m²], ``vonMisesStress`` [Pa],
-``detF`` [-].
+``displayColor`` primvar (per face, viridis, linear RGB) over the field's range across all
+frames (while running, over the range so far; ``close()`` recolours the chunks that need it).
+The field is also stored as a per-face primvar: ``elasticEnergyDensity`` [J/m²],
+``vonMisesStress`` [Pa], ``detF`` [-].
 """
 
 from __future__ import annotations
 
-import os
 import re
 from pathlib import Path
 
 import numpy as np
 
-COLOR_PRIMVARS = {"energy": "elasticEnergyDensity", "von_mises": "vonMisesStress",
-                  "det_f": "detF"}
-_VIRIDIS = np.array([(0.267, 0.005, 0.329), (0.279, 0.175, 0.483), (0.230, 0.322, 0.546),
-                     (0.173, 0.449, 0.558), (0.128, 0.567, 0.551), (0.158, 0.684, 0.502),
-                     (0.369, 0.789, 0.383), (0.678, 0.864, 0.190), (0.993, 0.906, 0.144)])
+from . import usd_clips as clips
+from .usd_layout import COLOR_PRIMVARS, Layout, colormap  # noqa: F401  (re-exported)
+
 _CUSTOM = "warp_fvm"  # customData key on the mesh prim: how the stage was laid out
+TIME_ATTR, STEP_ATTR = "warp_fvm:time", "warp_fvm:step"
 
 
-def colormap(values: np.ndarray, lo: float, hi: float) -> np.ndarray:
-    """Viridis colours of values [k] over [lo, hi], as linear RGB in [0, 1], shape [k, 3]."""
-    s = np.clip((np.asarray(values, dtype=np.float64) - lo) / ((hi - lo) or 1.0), 0.0, 1.0)
-    knots = np.linspace(0.0, 1.0, len(_VIRIDIS))
-    srgb = np.column_stack([np.interp(s, knots, _VIRIDIS[:, c]) for c in range(3)])
-    return np.where(srgb <= 0.04045, srgb / 12.92, ((srgb + 0.055) / 1.055) ** 2.4)
-
-
-class Layout:
-    """Points and faces of the stage for a mesh of ``triangles`` [T, 3] (every vertex used).
-
-    face_counts [faces], face_indices [Σ counts], face_triangle [faces]: the mesh triangle that
-    gives each face its per-face values.
-    """
-
-    def __init__(self, triangles: np.ndarray, thickness: float = 0.0):
-        tri = np.asarray(triangles, dtype=np.int64)
-        self.vertex_count, self.thickness = int(tri.max()) + 1, float(thickness)
-        n, ids = self.vertex_count, np.arange(len(tri))
-        if self.thickness <= 0.0:
-            self.face_counts, self.face_indices, self.face_triangle = \
-                np.full(len(tri), 3), tri.ravel(), ids
-            return
-        edges = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
-        owner = np.tile(ids, 3)
-        _, inverse, counts = np.unique(np.sort(edges, axis=1), axis=0, return_inverse=True,
-                                       return_counts=True)
-        boundary = counts[inverse.ravel()] == 1  # oriented as in its (counter-clockwise) triangle
-        a, b = edges[boundary, 0], edges[boundary, 1]
-        walls = np.column_stack([a, b, b + n, a + n])  # normal (b − a) × z: outward
-        self.face_counts = np.concatenate([np.full(2 * len(tri), 3), np.full(len(a), 4)])
-        self.face_indices = np.concatenate([(tri + n).ravel(), tri[:, ::-1].ravel(),
-                                            walls.ravel()])
-        self.face_triangle = np.concatenate([ids, ids, owner[boundary]])
-
-    def points(self, xy: np.ndarray) -> np.ndarray:
-        """Stage points [n or 2n, 3] of positions xy [n, 2]."""
-        if self.thickness <= 0.0:
-            return np.column_stack([xy, np.zeros(len(xy))])
-        h = np.full(len(xy), 0.5 * self.thickness)
-        return np.concatenate([np.column_stack([xy, -h]), np.column_stack([xy, h])])
-
-    def vectors(self, v: np.ndarray) -> np.ndarray:
-        """Per-point vectors [n or 2n, 3] (z = 0) of per-vertex v [n, 2]."""
-        lifted = np.column_stack([v, np.zeros(len(v))])
-        return lifted if self.thickness <= 0.0 else np.concatenate([lifted, lifted])
+def prim_name(name: str) -> str:
+    """A valid USD prim name for a scene name."""
+    out = re.sub(r"[^A-Za-z0-9_]", "_", name)
+    return "_" + out if not out or out[0].isdigit() else out
 
 
 class UsdWriter:
-    """Time-sampled stage held in memory and saved (atomically) by ``save()``.
+    """A stage written frame by frame: ``add_frame`` → ``save()`` (any time: the files then hold
+    every frame so far) → ``close()`` (colours, final save).
 
-    ``save()`` may be called at any time (the runner calls it every few seconds), so that the file
-    on disk always holds the frames written so far; ``close()`` finishes the colours and saves.
+    path: the top-level ``.usd``; triangles [T, 3]; frames_per_second: output frames per
+    simulated second; chunk_frames: frames per chunk (default: about 16 MB of samples).
     """
 
     def __init__(self, path: str | Path, name: str, triangles: np.ndarray,
                  frames_per_second: float, thickness: float = 0.0,
-                 color_field: str | None = None):
+                 color_field: str | None = None, *, chunk_frames: int | None = None):
         from pxr import Sdf, Usd, UsdGeom, Vt
 
         self.path = Path(path)
@@ -110,10 +69,7 @@ class UsdWriter:
         stage.SetEndTimeCode(0.0)
         world = UsdGeom.Xform.Define(stage, "/World")
         stage.SetDefaultPrim(world.GetPrim())
-        prim_name = re.sub(r"[^A-Za-z0-9_]", "_", name)
-        if not prim_name or prim_name[0].isdigit():
-            prim_name = "_" + prim_name
-        mesh = UsdGeom.Mesh.Define(stage, f"/World/{prim_name}")
+        mesh = UsdGeom.Mesh.Define(stage, f"/World/{prim_name(name)}")
         mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(
             layout.face_counts.astype(np.int32)))
         mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(
@@ -129,110 +85,248 @@ class UsdWriter:
                                    UsdGeom.Tokens.uniform)
         if color_field is not None:
             mesh.CreateDisplayColorPrimvar(UsdGeom.Tokens.uniform)
-        mesh.GetPrim().SetCustomDataByKey(_CUSTOM, {
+        prim = mesh.GetPrim()
+        prim.CreateAttribute(TIME_ATTR, Sdf.ValueTypeNames.Double, custom=True)
+        prim.CreateAttribute(STEP_ATTR, Sdf.ValueTypeNames.Int, custom=True)
+        prim.SetCustomDataByKey(_CUSTOM, {
             "thickness": layout.thickness, "colorField": color_field or "",
-            "vertexCount": layout.vertex_count, "triangleCount": len(triangles)})
-        self._bind(stage, mesh, layout, color_field)
+            "vertexCount": layout.vertex_count, "triangleCount": len(triangles),
+            "chunkFrames": int(chunk_frames or 0)})
+        self._bind(stage, mesh, layout, color_field, chunk_frames)
+        self.folder.mkdir(parents=True, exist_ok=True)
+        for old in self.folder.glob("chunk_*.usdc"):  # a fresh stage: no frames of an old run
+            old.unlink()
+        clips.write_manifest(self.folder, self.prim_path, self.attributes)
+        self.save()
 
     @classmethod
-    def reopen(cls, path: str | Path, keep_until: float) -> "UsdWriter":
-        """Open a stage written earlier, dropping the frames after time ``keep_until`` [s]."""
-        from pxr import Usd, UsdGeom
+    def reopen(cls, path: str | Path, keep_until_frame: int) -> "UsdWriter":
+        """Continue a stage written earlier, dropping its frames after ``keep_until_frame``."""
+        from pxr import Sdf, Usd, UsdGeom
+
+        from ..errors import SceneError
 
         self = cls.__new__(cls)
         self.path = Path(path)
-        disk = Usd.Stage.Open(str(self.path))
+        root = Sdf.Layer.OpenAsAnonymous(str(self.path))
+        world = root.GetPrimAtPath(f"/{root.defaultPrim or 'World'}")
+        spec = world.nameChildren[0] if world is not None and world.nameChildren else None
+        info = spec.GetInfo("clips").get("default") if spec and spec.HasInfo("clips") else None
+        if not info:
+            raise SceneError("the stage holds no value clips (written by an older warp-fvm?): "
+                             "cannot continue it", str(self.path))
+        spec.ClearInfo("clips")
         stage = Usd.Stage.CreateInMemory()
-        stage.GetRootLayer().TransferContent(disk.GetRootLayer())
+        stage.GetRootLayer().TransferContent(root)
         self.fps = stage.GetTimeCodesPerSecond()
-        mesh = UsdGeom.Mesh(stage.GetDefaultPrim().GetChildren()[0])
-        info = dict(mesh.GetPrim().GetCustomDataByKey(_CUSTOM) or {})
-        thickness, n = float(info.get("thickness", 0.0)), int(info.get("vertexCount", 0))
+        mesh = UsdGeom.Mesh(stage.GetPrimAtPath(spec.path))
+        data = dict(mesh.GetPrim().GetCustomDataByKey(_CUSTOM) or {})
+        thickness, n = float(data.get("thickness", 0.0)), int(data.get("vertexCount", 0))
         indices = np.array(mesh.GetFaceVertexIndicesAttr().Get(), dtype=np.int64)
-        count = int(info.get("triangleCount", len(indices) // 3))
+        count = int(data.get("triangleCount", len(indices) // 3))
         triangles = indices[: 3 * count].reshape(-1, 3) - (n if thickness > 0 else 0)
-        self._bind(stage, mesh, Layout(triangles, thickness), info.get("colorField") or None)
-        last = keep_until * self.fps
-        for attr in self._sampled():
-            for tc in attr.GetTimeSamples():
-                if tc > last * (1 + 1e-12):
-                    attr.ClearAtTime(tc)
-        stage.SetEndTimeCode(last)
+        self._bind(stage, mesh, Layout(triangles, thickness), data.get("colorField") or None,
+                   int(data.get("chunkFrames", 0)) or None)
+        starts = sorted((int(start), int(i)) for start, i in info["active"])
+        for start, i in starts:
+            index = int(Path(info["assetPaths"][i].path).stem.split("_")[-1])
+            if start > keep_until_frame:
+                (self.folder / clips.chunk_name(index)).unlink(missing_ok=True)
+                continue
+            chunk, layer = clips.read_chunk(self.folder, index, start)
+            self._closed.append(chunk)
+            self.end = max(self.end, start + chunk.count - 1)
+        if self._closed:
+            self._trim(self._closed.pop(), keep_until_frame)
+        for chunk in self._closed:
+            self._extend_range(chunk.field_range)
         return self
 
-    def _bind(self, stage, mesh, layout: Layout, color_field: str | None) -> None:
-        from pxr import UsdGeom, Vt
+    def _trim(self, chunk, keep_until_frame: int) -> None:
+        """Reopen the last kept chunk, without its frames after ``keep_until_frame``."""
+        _, layer = clips.read_chunk(self.folder, chunk.index, chunk.start)
+        times = [t for t in layer.ListTimeSamplesForPath(self._paths["points"])
+                 if t <= keep_until_frame]
+        for name, attr_path in self._paths.items():
+            for t in layer.ListTimeSamplesForPath(attr_path):
+                if t > keep_until_frame:
+                    layer.EraseTimeSample(attr_path, t)
+        chunk.layer, chunk.count, chunk.dirty = layer, len(times), True
+        chunk.field_range = None
+        if self._source_path is not None:
+            for t in times:
+                self._extend_chunk_range(chunk, np.asarray(layer.QueryTimeSample(
+                    self._source_path, t)))
+            chunk.color_range = (np.nan, np.nan)  # recoloured on close
+        self._extend_range(chunk.field_range)
+        self.end = int(max(times)) if times else chunk.start - 1
+        self._open = chunk
+
+    def _bind(self, stage, mesh, layout: Layout, color_field: str | None,
+              chunk_frames: int | None) -> None:
+        from pxr import Sdf, Vt
 
         self._Vt = Vt
         self.stage, self.mesh, self.layout, self.color_field = stage, mesh, layout, color_field
-        self._points = mesh.GetPointsAttr()
-        self._extent = mesh.GetExtentAttr()
-        self._velocities = mesh.GetVelocitiesAttr()
-        primvars = UsdGeom.PrimvarsAPI(mesh)
-        self._energy = primvars.GetPrimvar("elasticEnergyDensity")
-        self._source = self._color = None
+        self.folder = clips.clip_folder(self.path)
+        self.prim_path = str(mesh.GetPath())
+        T = Sdf.ValueTypeNames
+        attrs = {"points": (T.Point3fArray, False), "extent": (T.Float3Array, False),
+                 "velocities": (T.Vector3fArray, False),
+                 "primvars:elasticEnergyDensity": (T.FloatArray, False)}
+        if color_field not in (None, "energy"):
+            attrs[f"primvars:{COLOR_PRIMVARS[color_field]}"] = (T.FloatArray, False)
         if color_field is not None:
-            self._source = primvars.GetPrimvar(COLOR_PRIMVARS[color_field])
-            self._color = mesh.GetDisplayColorPrimvar()
+            attrs["primvars:displayColor"] = (T.Color3fArray, False)
+        attrs[TIME_ATTR], attrs[STEP_ATTR] = (T.Double, True), (T.Int, True)
+        self.attributes = attrs
+        self._paths = {name: Sdf.Path(self.prim_path).AppendProperty(name) for name in attrs}
+        self._source_path = None if color_field is None else self._paths[
+            f"primvars:{COLOR_PRIMVARS[color_field]}"]
+        self.chunk_frames = chunk_frames
+        self._closed: list[clips.Chunk] = []
+        self._open: clips.Chunk | None = None
         self._range = [np.inf, -np.inf]
+        self.end = -1  # the last frame written
 
-    def _sampled(self):
-        attrs = [self._points, self._extent, self._velocities, self._energy.GetAttr()]
-        if self.color_field is not None:
-            attrs += [self._source.GetAttr(), self._color.GetAttr()]
-        return list({a.GetName(): a for a in attrs}.values())
-
-    def time_code(self, time: float) -> float:
-        return time * self.fps
-
-    def add_frame(self, time: float, positions: np.ndarray, velocities: np.ndarray,
-                  energy_density: np.ndarray, color_values: np.ndarray | None = None) -> None:
-        """One frame at ``time`` [s]: positions [n, 2] m, velocities [n, 2] m/s, energy density
-        [T] J/m², and the ``color_field`` values [T] (needed unless it is ``energy``)."""
+    # -- frames ------------------------------------------------------------------------------
+    def add_frame(self, frame: int, time: float, step: int, positions: np.ndarray,
+                  velocities: np.ndarray, energy_density: np.ndarray,
+                  color_values: np.ndarray | None = None) -> None:
+        """Output frame ``frame`` (its time code) at simulated ``time`` [s] and ``step``:
+        positions [n, 2] m, velocities [n, 2] m/s, energy density [T] J/m², and the
+        ``color_field`` values [T] (needed unless it is ``energy``)."""
         Vt, lay = self._Vt, self.layout
-        tc = self.time_code(time)
+        if self._open is not None and self._open.count >= (self.chunk_frames or 1):
+            self._close_open()
         p = lay.points(positions).astype(np.float32)
-        self._points.Set(Vt.Vec3fArray.FromNumpy(p), tc)
-        self._extent.Set(Vt.Vec3fArray.FromNumpy(np.stack([p.min(axis=0), p.max(axis=0)])), tc)
-        self._velocities.Set(Vt.Vec3fArray.FromNumpy(lay.vectors(velocities).astype(np.float32)),
-                             tc)
-        per_face = np.asarray(energy_density)[lay.face_triangle].astype(np.float32)
-        self._energy.Set(Vt.FloatArray.FromNumpy(per_face), tc)
+        energy = np.asarray(energy_density)[lay.face_triangle].astype(np.float32)
+        values = {"points": Vt.Vec3fArray.FromNumpy(p),
+                  "extent": Vt.Vec3fArray.FromNumpy(np.stack([p.min(axis=0), p.max(axis=0)])),
+                  "velocities": Vt.Vec3fArray.FromNumpy(
+                      lay.vectors(velocities).astype(np.float32)),
+                  "primvars:elasticEnergyDensity": Vt.FloatArray.FromNumpy(energy),
+                  TIME_ATTR: float(time), STEP_ATTR: int(step)}
+        per_face = energy
+        if self.color_field not in (None, "energy"):
+            per_face = np.asarray(color_values)[lay.face_triangle].astype(np.float32)
+            values[f"primvars:{COLOR_PRIMVARS[self.color_field]}"] = \
+                Vt.FloatArray.FromNumpy(per_face)
+        if self.chunk_frames is None:
+            self.chunk_frames = clips.frames_per_chunk(
+                p.nbytes * 2 + energy.nbytes * (3 if self.color_field else 1))
+        if self._open is None:
+            index = self._closed[-1].index + 1 if self._closed else 0
+            self._open = clips.Chunk(index, int(frame),
+                                     layer=clips.new_layer(self.prim_path, self.attributes))
+        chunk = self._open
         if self.color_field is not None:
-            if self.color_field != "energy":
-                per_face = np.asarray(color_values)[lay.face_triangle].astype(np.float32)
-                self._source.Set(Vt.FloatArray.FromNumpy(per_face), tc)
-            self._range = [min(self._range[0], float(per_face.min())),
-                           max(self._range[1], float(per_face.max()))]
-            self._set_color(per_face, tc)
-        self.stage.SetEndTimeCode(max(self.stage.GetEndTimeCode(), tc))
+            self._extend_chunk_range(chunk, per_face)
+            self._extend_range(chunk.field_range)
+            rng = tuple(self._range)
+            values["primvars:displayColor"] = Vt.Vec3fArray.FromNumpy(
+                colormap(per_face, *rng).astype(np.float32))
+            chunk.color_range = rng if chunk.count == 0 or chunk.color_range == rng else (
+                np.nan, np.nan)
+        for name, value in values.items():
+            chunk.layer.SetTimeSample(self._paths[name], float(frame), value)
+        chunk.count += 1
+        chunk.dirty = True
+        self.end = max(self.end, int(frame))
+        if chunk.count >= self.chunk_frames:
+            self._close_open()
 
-    def _set_color(self, per_face: np.ndarray, tc: float) -> None:
-        rgb = colormap(per_face, *self._range).astype(np.float32)
-        self._color.Set(self._Vt.Vec3fArray.FromNumpy(rgb), tc)
+    @staticmethod
+    def _extend_chunk_range(chunk, values: np.ndarray) -> None:
+        lo, hi = float(values.min()), float(values.max())
+        if chunk.field_range is not None:
+            lo, hi = min(lo, chunk.field_range[0]), max(hi, chunk.field_range[1])
+        chunk.field_range = (lo, hi)
 
+    def _extend_range(self, field_range) -> None:
+        if field_range is not None:
+            self._range = [min(self._range[0], field_range[0]),
+                           max(self._range[1], field_range[1])]
+
+    def _close_open(self) -> None:
+        """Save the open chunk (final from now on) and list it in the top-level stage."""
+        chunk, self._open = self._open, None
+        if chunk.dirty or not chunk.saved:
+            chunk.save(self.folder)
+        chunk.layer = None
+        self._closed.append(chunk)
+        self._write_top()
+
+    # -- colours -----------------------------------------------------------------------------
     def recolor(self) -> None:
-        """Colour every frame over the field's range across all frames."""
-        if self.color_field is None:
+        """Colour every frame over the field's range across all frames (chunk by chunk; the
+        chunks already coloured with that range are left as they are)."""
+        if self.color_field is None or not np.isfinite(self._range).all():
             return
-        attr = self._source.GetAttr()
-        samples = {tc: np.array(attr.Get(tc)) for tc in attr.GetTimeSamples()}
-        if not samples:
-            return
-        self._range = [min(float(v.min()) for v in samples.values()),
-                       max(float(v.max()) for v in samples.values())]
-        for tc, values in samples.items():
-            self._set_color(values, tc)
+        final = tuple(self._range)
+        for chunk in self._closed + ([self._open] if self._open is not None else []):
+            if chunk.color_range == final:
+                continue
+            opened = chunk.layer is None
+            if opened:
+                _, chunk.layer = clips.read_chunk(self.folder, chunk.index, chunk.start)
+            layer, color = chunk.layer, self._paths["primvars:displayColor"]
+            for t in layer.ListTimeSamplesForPath(self._source_path):
+                values = np.asarray(layer.QueryTimeSample(self._source_path, t))
+                layer.SetTimeSample(color, t, self._Vt.Vec3fArray.FromNumpy(
+                    colormap(values, *final).astype(np.float32)))
+            chunk.color_range, chunk.dirty = final, True
+            if opened:
+                chunk.save(self.folder)
+                chunk.layer = None
+
+    # -- files -------------------------------------------------------------------------------
+    def _listed(self) -> list:
+        """The chunks the top-level stage lists: the closed ones and the open one once saved."""
+        return self._closed + ([self._open] if self._open is not None and self._open.saved
+                               else [])
+
+    def _write_top(self) -> None:
+        """The top-level stage with the clips of the saved chunks (beside, then renamed)."""
+        from pxr import Sdf, Vt
+
+        chunks = self._listed()
+        self.stage.SetEndTimeCode(float(max(self.end if chunks else 0, 0)))
+        layer = Sdf.Layer.CreateAnonymous(".usdc")
+        layer.TransferContent(self.stage.GetRootLayer())
+        rel = self.folder.name
+        layer.GetPrimAtPath(self.prim_path).SetInfo("clips", {"default": {
+            "assetPaths": Sdf.AssetPathArray([Sdf.AssetPath(f"./{rel}/{clips.chunk_name(c.index)}")
+                                              for c in chunks]),
+            "active": Vt.Vec2dArray([(float(c.start), float(i)) for i, c in enumerate(chunks)]),
+            "primPath": self.prim_path,
+            "manifestAssetPath": Sdf.AssetPath(f"./{rel}/{clips.MANIFEST}")}})
+        tmp = self.path.with_name(f".{self.path.stem}.partial{self.path.suffix}")
+        layer.Export(str(tmp))
+        clips.replace_file(tmp, self.path)
 
     def save(self) -> None:
-        """Export beside the target, then rename: the stage appears whole or not at all."""
-        tmp = self.path.with_name(f".{self.path.stem}.partial{self.path.suffix}")
-        self.stage.GetRootLayer().Export(str(tmp))
-        os.replace(tmp, self.path)
+        """Save the open chunk (if it changed) and the top-level stage: on disk, the stage then
+        holds every frame so far."""
+        if self._open is not None and self._open.dirty:
+            self._open.save(self.folder)
+        self._write_top()
 
     def close(self) -> None:
+        """Recolour (with ``color_field``), close the open chunk and save the stage."""
         self.recolor()
-        self.save()
+        if self._open is not None:
+            self._close_open()
+        self._write_top()
+
+
+def flatten(path: str | Path, out: str | Path) -> Path:
+    """Write the stage at ``path`` with its clips baked in as one self-contained layer (what
+    ``usdcat --flatten`` does)."""
+    from pxr import Usd
+
+    Usd.Stage.Open(str(path)).Export(str(out))
+    return Path(out)
 
 
 def check_compliance(path: str | Path) -> tuple[str, list[str], list[str]]:

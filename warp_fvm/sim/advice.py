@@ -10,8 +10,8 @@ log = logging.getLogger("warp_fvm")
 
 
 def scene_warnings(scene, dt_critical: float) -> list[str]:
-    """Messages for a free body under gravity, an explicit dt above the critical step, and a
-    probe point far from every vertex."""
+    """Messages for a free body under gravity, an explicit dt above the critical step, a
+    ``time.usd_fps`` that dt cannot give exactly, and a probe point far from every vertex."""
     from ..core.probes import nearest_vertex
 
     out, src = [], scene.source
@@ -20,6 +20,11 @@ def scene_warnings(scene, dt_critical: float) -> list[str]:
     if scene.integrator.explicit and scene.time.dt > dt_critical:
         out.append(f"{src}: time.dt = {scene.time.dt:g} exceeds the predicted critical step "
                    f"{dt_critical:.4g} s of {scene.integrator.method}: expect it to blow up")
+    fps, asked = scene.time.frames_per_second, scene.time.usd_fps
+    if asked is not None and abs(fps - asked) > 1e-9 * asked:
+        out.append(f"{src}: time.usd_fps = {asked:g}: dt = {scene.time.dt:.6g} s gives no whole "
+                   f"number of steps per frame; writing every {scene.time.output_every} steps, "
+                   f"{fps:.6g} frames per simulated second (the stage plays at that rate)")
     X, T = scene.mesh.vertices, scene.mesh.triangles
     edge = np.linalg.norm(X[T[:, 1]] - X[T[:, 0]], axis=1).max()
     probe = nearest_vertex(scene.mesh, scene.probe)

@@ -17,6 +17,11 @@ from ..io import checkpoint as ckpt
 from ..io.series import SeriesWriter
 
 
+def frame_index(step: int, output_every: int) -> int:
+    """The output frame of ``step``: step / output_every, the last partial frame rounded up."""
+    return -(-int(step) // int(output_every))
+
+
 class Recorder:
     """Base: does nothing. ``files`` lists what it writes."""
 
@@ -70,19 +75,23 @@ class _MeshRecorder(Recorder):
 
 
 class UsdRecorder(_MeshRecorder):
-    """The animated USD stage (``io/usd.py``); ``resume_time`` [s] continues an existing one."""
+    """The animated USD stage (``io/usd.py``): output frame k = ceil(step / output_every) at
+    time code k; ``fps`` [frames per simulated second]; ``resume_frame`` continues an existing
+    stage after that frame."""
 
-    def __init__(self, path: Path, name: str, triangles: np.ndarray, fps: float, *,
-                 thickness: float = 0.0, color: str | None = None, variant: int = 0,
-                 resume_time: float | None = None):
+    def __init__(self, path: Path, name: str, triangles: np.ndarray, fps: float,
+                 output_every: int, *, thickness: float = 0.0, color: str | None = None,
+                 variant: int = 0, resume_frame: int | None = None,
+                 chunk_frames: int | None = None):
         from ..io.usd import UsdWriter
 
         super().__init__(variant)
-        self.color = color
-        if resume_time is not None and path.exists():
-            self.writer = UsdWriter.reopen(path, resume_time)
+        self.color, self.output_every = color, int(output_every)
+        if resume_frame is not None and path.exists():
+            self.writer = UsdWriter.reopen(path, resume_frame)
         else:
-            self.writer = UsdWriter(path, name, triangles, fps, thickness, color)
+            self.writer = UsdWriter(path, name, triangles, fps, thickness, color,
+                                    chunk_frames=chunk_frames)
         self.files.append(path)
 
     def record(self, sim, frames) -> None:
@@ -93,7 +102,9 @@ class UsdRecorder(_MeshRecorder):
         extra = None
         if self.color not in (None, "energy"):
             extra = sim.fields(self.variant)[self.color]
-        self.writer.add_frame(frames[self.variant].time, x, v, energy, extra)
+        frame = frames[self.variant]
+        self.writer.add_frame(frame_index(frame.step, self.output_every), frame.time,
+                              frame.step, x, v, energy, extra)
 
     def flush(self) -> None:
         self.writer.save()

@@ -23,7 +23,7 @@ from ..io.scene import Scene, parse_scene
 from .advice import scene_warnings
 from .loop import run_loop
 from .recorders import (CallbackRecorder, CheckpointRecorder, EnergyPlotRecorder,
-                        SeriesRecorder, UsdRecorder, VtkRecorder)
+                        SeriesRecorder, UsdRecorder, VtkRecorder, frame_index)
 from .simulation import Simulation
 
 log = logging.getLogger("warp_fvm")
@@ -32,8 +32,9 @@ log = logging.getLogger("warp_fvm")
 @dataclass(frozen=True)
 class OutputOptions:
     """usd: the stage (``usd_thickness`` [m] > 0 extrudes it to a slab, ``usd_color`` a field
-    of ``core.fields.FIELDS`` colours it); vtk: the ParaView series; plot: energy.png (skipped
-    with a warning without matplotlib); flush_seconds: how often the stage is saved."""
+    of ``core.fields.FIELDS`` colours it, ``usd_chunk_frames`` frames per chunk file, default
+    about 16 MB); vtk: the ParaView series; plot: energy.png (skipped with a warning without
+    matplotlib); flush_seconds: how often the open files are saved."""
 
     usd: bool = True
     vtk: bool = False
@@ -41,6 +42,7 @@ class OutputOptions:
     usd_color: str | None = None
     plot: bool = True
     flush_seconds: float = 5.0
+    usd_chunk_frames: int | None = None
 
 
 @dataclass(frozen=True)
@@ -116,15 +118,17 @@ def scene_recorders(scene: Scene, out_dir: Path, outputs: OutputOptions, *,
     """The file recorders of one scene's run folder: series.csv, the USD stage, the VTU series
     (``resume_step``: continue the existing files up to that step)."""
     out_dir.mkdir(parents=True, exist_ok=True)
+    every = scene.time.output_every
     resume_time = None if resume_step is None else resume_step * scene.time.dt
     recorders = [SeriesRecorder(out_dir / "series.csv", variant, resume_step)]
     if outputs.usd:
-        fps = 1.0 / (scene.time.dt * scene.time.output_every)
         recorders.insert(0, UsdRecorder(out_dir / f"{scene.name}.usd", scene.name,
-                                        scene.mesh.triangles, fps,
-                                        thickness=outputs.usd_thickness or 0.0,
+                                        scene.mesh.triangles, scene.time.frames_per_second,
+                                        every, thickness=outputs.usd_thickness or 0.0,
                                         color=outputs.usd_color, variant=variant,
-                                        resume_time=resume_time))
+                                        chunk_frames=outputs.usd_chunk_frames,
+                                        resume_frame=(None if resume_step is None else
+                                                      frame_index(resume_step, every))))
     if outputs.vtk:
         recorders.append(VtkRecorder(out_dir, scene.name, scene.mesh.vertices,
                                      scene.mesh.triangles, variant=variant,
@@ -183,7 +187,7 @@ def run_scene(scene: Scene, device=None, out_dir: str | Path | None = None, *,
             "max_steps": control.max_steps, "deterministic": execution.deterministic,
             "assembly": execution.assembly, "vtk": outputs.vtk,
             "usd_thickness": outputs.usd_thickness, "usd_color": outputs.usd_color,
-            "plot": outputs.plot})
+            "plot": outputs.plot, "usd_chunk_frames": outputs.usd_chunk_frames})
     return _run(sim, out_dir, outputs, control)
 
 
