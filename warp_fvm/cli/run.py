@@ -68,6 +68,9 @@ def add_parsers(sub) -> None:
     run.add_argument("--vtk", action="store_true",
                      help="also write a ParaView time series: DIR/vtk/frame_NNNN.vtu and "
                           "DIR/<name>.pvd (displacement, velocity, energy density, stress)")
+    run.add_argument("--vtk-compress", choices=("none", "zlib"), default="none",
+                     help="VTU arrays as raw binary (none, the default: fastest) or zlib "
+                          "compressed (smaller files, several times slower to write)")
     run.add_argument("--no-plot", action="store_true",
                      help="do not draw DIR/energy.png (drawn only when matplotlib is installed)")
     run.add_argument("--checkpoint-every", type=int, default=None, metavar="N",
@@ -132,7 +135,7 @@ def cmd_run(args) -> int:
     progress = None if args.quiet else Progress()
     outputs = OutputOptions(usd=not args.no_usd, vtk=args.vtk, usd_thickness=args.usd_thickness,
                             usd_color=None if args.usd_color == "none" else args.usd_color,
-                            plot=not args.no_plot)
+                            plot=not args.no_plot, vtk_compress=args.vtk_compress)
     execution = ExecutionOptions(use_graph=False if args.no_graph else None,
                                  deterministic=args.deterministic, assembly=args.assembly)
     with StopFlag() as stop:

@@ -11,10 +11,11 @@ simulated second, 1 / (dt × output_every), so the stage plays at real speed; st
 endTimeCode the last frame. When the run's steps are not a multiple of ``output_every`` the last
 (partial) frame takes the next integer code; its exact time is in ``warp_fvm:time``.
 
-Streaming: the top-level file ``<name>.usd`` (binary crate, small) holds the topology and the clips
-metadata; the frames live in ``<name>_clips/`` as chunk layers of about 16 MB (``usd_clips.py``),
-so memory stays flat, each save writes at most one chunk, and a killed run keeps every saved
-chunk. ``flatten(path, out)`` (as ``usdcat --flatten``) makes one self-contained file.
+Streaming: the top-level file ``<name>.usd`` (binary crate, small) holds the topology and the
+clips metadata; the frames live in ``<name>_clips/`` as chunk layers of about 4 MB
+(``usd_clips.py``), so memory stays flat, each save writes at most one chunk, and a killed run
+keeps every saved chunk. ``flatten(path, out)`` (as ``usdcat --flatten``) makes one
+self-contained file.
 
 Flat (``thickness = 0``, the default) or an extruded slab (``thickness > 0``): ``usd_layout.py``.
 ``color_field`` (``energy``, ``von_mises`` or ``det_f``, see ``fields.FIELDS``) adds the
@@ -49,7 +50,7 @@ class UsdWriter:
     every frame so far) → ``close()`` (colours, final save).
 
     path: the top-level ``.usd``; triangles [T, 3]; frames_per_second: output frames per
-    simulated second; chunk_frames: frames per chunk (default: about 16 MB of samples).
+    simulated second; chunk_frames: frames per chunk (default: about 4 MB of samples).
     """
 
     def __init__(self, path: str | Path, name: str, triangles: np.ndarray,

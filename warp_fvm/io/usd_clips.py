@@ -21,7 +21,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-CHUNK_BYTES = 16 * 2**20  # target size of a chunk [bytes]: ~100 frames of a 10k-triangle mesh
+CHUNK_BYTES = 4 * 2**20  # target size of a chunk [bytes]: ~25 frames of a 10k-triangle mesh
 MAX_CHUNK_FRAMES = 1000
 MANIFEST = "manifest.usda"
 RANGE_KEY, COLOR_RANGE_KEY = "fieldRange", "colorRange"  # chunk customLayerData: [lo, hi]

@@ -1,11 +1,18 @@
-"""ParaView time series: ``DIR/vtk/frame_0000.vtu``, ... (via meshio) and the index ``DIR/<name>.pvd``.
+"""ParaView time series: ``DIR/vtk/frame_0000.vtu``, ... and the index ``DIR/<name>.pvd``.
 
-Each VTU holds the mesh in material (rest) coordinates, z = 0, with
+Each VTU (VTK XML UnstructuredGrid, written here without meshio) holds the mesh in material
+(rest) coordinates, z = 0, with
 
 * point data ``displacement`` x − X [m] and ``velocity`` v [m/s], 3 components (z = 0): in
   ParaView, *Warp By Vector* with ``displacement`` (scale 1) shows the deformed body;
 * cell data ``energy_density`` Ψ [J/m²], ``stress`` (Cauchy σ [Pa], 9 components xx, xy, xz, yx,
   …, zz, which ParaView reads as a tensor; σ_zz as in ``fields``), ``von_mises`` [Pa], ``det_f``.
+
+All arrays are float64 (connectivity int64) in one ``AppendedData`` block, ``encoding="raw"``
+with UInt64 size headers: a frame is a few memory copies, and the geometry's bytes (points,
+connectivity, offsets, types) are built once per series and reused. ``compress="zlib"``
+compresses each array in 32 KiB blocks (``vtkZLibDataCompressor``, level 1): files about
+2–3× smaller, written several times slower.
 
 The ``.pvd`` collection lists every frame with its time [s] (``timestep``); open it in ParaView to
 play the run. Frame files are written beside and renamed into place; the index is rewritten by
@@ -16,33 +23,62 @@ from __future__ import annotations
 
 import os
 import xml.etree.ElementTree as ET
+import zlib
 from pathlib import Path
 
 import numpy as np
 
 FRAME_DIR = "vtk"
+COMPRESSION = ("none", "zlib")
+BLOCK = 1 << 15  # uncompressed bytes per zlib block, as VTK writes them
+_VTK_TRIANGLE = 5
+POINT_ARRAYS = ("displacement", "velocity")
+CELL_ARRAYS = ("energy_density", "stress", "von_mises", "det_f")
 
 
 def _lift(a: np.ndarray) -> np.ndarray:
-    """[n, 2] → [n, 3] with z = 0."""
-    return np.column_stack([a, np.zeros(len(a))])
+    """[n, 2] → [n, 3] float64 with z = 0."""
+    out = np.zeros((len(a), 3))
+    out[:, :2] = a
+    return out
+
+
+def _block(a: np.ndarray, compress: str) -> bytes | list:
+    """An array's appended block: UInt64 byte count and the raw bytes, or the zlib header
+    [blocks, block size, last block size, compressed sizes...] and the compressed blocks."""
+    raw = memoryview(np.ascontiguousarray(a)).cast("B")
+    if compress == "none":
+        return [np.uint64(raw.nbytes).tobytes(), raw]
+    parts = [zlib.compress(raw[i:i + BLOCK], 1) for i in range(0, max(raw.nbytes, 1), BLOCK)]
+    last = raw.nbytes - (len(parts) - 1) * BLOCK
+    header = np.array([len(parts), BLOCK, last, *map(len, parts)], dtype="<u8")
+    return [header.tobytes(), *parts]
 
 
 class VtkWriter:
     """Write the frames of one run; ``keep_until`` [s] continues an earlier series (resume),
     keeping its frames up to that time and deleting the later ones.
 
-    rest: material positions X [n, 2] m; triangles [T, 3] (counter-clockwise).
+    rest: material positions X [n, 2] m; triangles [T, 3] (counter-clockwise); compress:
+    ``none`` (raw binary) or ``zlib``.
     """
 
     def __init__(self, out_dir: str | Path, name: str, rest: np.ndarray, triangles: np.ndarray,
-                 keep_until: float | None = None):
-        self.out_dir = Path(out_dir)
+                 keep_until: float | None = None, compress: str = "none"):
+        if compress not in COMPRESSION:
+            raise ValueError(f"compress must be one of {COMPRESSION}, not {compress!r}")
+        self.out_dir, self.compress = Path(out_dir), compress
         self.path = self.out_dir / f"{name}.pvd"
         (self.out_dir / FRAME_DIR).mkdir(parents=True, exist_ok=True)
         self.rest = np.asarray(rest, dtype=np.float64)
-        self.triangles = np.asarray(triangles, dtype=np.int64)
+        tri = np.asarray(triangles, dtype="<i8")
+        self.n, self.t = len(self.rest), len(tri)
+        self._geometry = [_block(_lift(self.rest), compress), _block(tri.ravel(), compress),
+                          _block(3 * np.arange(1, self.t + 1, dtype="<i8"), compress),
+                          _block(np.full(self.t, _VTK_TRIANGLE, dtype="<u1"), compress)]
+        self._header = None  # the XML before the appended data (fixed sizes: built once)
         self.entries: list[tuple[float, str]] = []  # (time [s], file relative to out_dir)
+        self._saved = -1
         if keep_until is not None and self.path.exists():
             for time, file in read_pvd(self.path):
                 if time <= keep_until * (1 + 1e-12):
@@ -50,30 +86,70 @@ class VtkWriter:
                 else:
                     (self.out_dir / file).unlink(missing_ok=True)
 
+    def _xml(self, blocks: list) -> bytes:
+        """The VTKFile header for the data blocks ``blocks`` (offsets from their sizes)."""
+        sizes = [sum(len(memoryview(p).cast("B")) for p in b) for b in blocks]
+        offsets = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(int)
+        names = [*POINT_ARRAYS, *CELL_ARRAYS, "points", "connectivity", "offsets", "types"]
+        comps = {"displacement": 3, "velocity": 3, "stress": 9, "points": 3}
+        types = {"connectivity": "Int64", "offsets": "Int64", "types": "UInt8"}
+
+        def array(i: int) -> str:
+            name = names[i]
+            attrs = f'type="{types.get(name, "Float64")}"'
+            attrs += "" if name == "points" else f' Name="{name}"'
+            if name in comps:
+                attrs += f' NumberOfComponents="{comps[name]}"'
+            return f'<DataArray {attrs} format="appended" offset="{offsets[i]}"/>'
+
+        compressor = ' compressor="vtkZLibDataCompressor"' if self.compress == "zlib" else ""
+        lines = [
+            '<?xml version="1.0"?>',
+            f'<VTKFile type="UnstructuredGrid" version="1.0" byte_order="LittleEndian" '
+            f'header_type="UInt64"{compressor}>',
+            "<UnstructuredGrid>",
+            f'<Piece NumberOfPoints="{self.n}" NumberOfCells="{self.t}">',
+            '<PointData Vectors="displacement">', array(0), array(1), "</PointData>",
+            '<CellData Scalars="energy_density" Tensors="stress">',
+            *[array(i) for i in range(2, 6)], "</CellData>",
+            "<Points>", array(6), "</Points>",
+            "<Cells>", array(7), array(8), array(9), "</Cells>",
+            "</Piece>", "</UnstructuredGrid>",
+            '<AppendedData encoding="raw">', "_"]
+        return "\n".join(lines).encode()
+
     def add_frame(self, time: float, positions: np.ndarray, velocities: np.ndarray,
                   energy_density: np.ndarray, cauchy: np.ndarray, von_mises: np.ndarray,
                   det_f: np.ndarray) -> Path:
         """Write the next frame file: positions, velocities [n, 2]; energy_density, von_mises,
         det_f [T]; cauchy [T, 3, 3]. Returns its path."""
-        import meshio
-
+        f64 = lambda a: np.asarray(a, dtype="<f8")  # noqa: E731
+        data = [_lift(f64(positions) - self.rest), _lift(f64(velocities)), f64(energy_density),
+                f64(cauchy).reshape(-1, 9), f64(von_mises), f64(det_f)]
+        blocks = [_block(a, self.compress) for a in data] + self._geometry
+        header = self._header if self.compress == "none" else None
+        if header is None:
+            header = self._xml(blocks)
+            if self.compress == "none":
+                self._header = header
         file = f"{FRAME_DIR}/frame_{len(self.entries):04d}.vtu"
-        cells = {"energy_density": energy_density, "stress": np.reshape(cauchy, (-1, 9)),
-                 "von_mises": von_mises, "det_f": det_f}
-        mesh = meshio.Mesh(
-            _lift(self.rest), [("triangle", self.triangles)],
-            point_data={"displacement": _lift(np.asarray(positions) - self.rest),
-                        "velocity": _lift(np.asarray(velocities))},
-            cell_data={k: [np.asarray(v, dtype=np.float64)] for k, v in cells.items()})
         target = self.out_dir / file
         tmp = target.with_name(f".{target.name}.partial")
-        mesh.write(tmp, file_format="vtu")
+        with open(tmp, "wb") as out:
+            out.write(header)
+            for block in blocks:
+                for part in block:
+                    out.write(part)
+            out.write(b"\n</AppendedData>\n</VTKFile>\n")
         os.replace(tmp, target)
         self.entries.append((float(time), file))
         return target
 
     def save(self) -> None:
-        """(Re)write the ``.pvd`` index of the frames written so far, atomically."""
+        """(Re)write the ``.pvd`` index of the frames written so far, atomically (only when
+        frames were added since the last save)."""
+        if self._saved == len(self.entries):
+            return
         root = ET.Element("VTKFile", type="Collection", version="0.1", byte_order="LittleEndian")
         collection = ET.SubElement(root, "Collection")
         for time, file in self.entries:
@@ -83,6 +159,7 @@ class VtkWriter:
         tmp = self.path.with_name(f".{self.path.name}.partial")
         ET.ElementTree(root).write(tmp, encoding="utf-8", xml_declaration=True)
         os.replace(tmp, self.path)
+        self._saved = len(self.entries)
 
     def close(self) -> None:
         self.save()

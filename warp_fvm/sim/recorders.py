@@ -114,14 +114,15 @@ class UsdRecorder(_MeshRecorder):
 
 
 class VtkRecorder(_MeshRecorder):
-    """The ParaView series (``io/vtk.py``); ``resume_time`` [s] continues an existing one."""
+    """The ParaView series (``io/vtk.py``, ``compress``: none or zlib); ``resume_time`` [s]
+    continues an existing one."""
 
     def __init__(self, out_dir: Path, name: str, rest: np.ndarray, triangles: np.ndarray, *,
-                 variant: int = 0, resume_time: float | None = None):
+                 variant: int = 0, resume_time: float | None = None, compress: str = "none"):
         from ..io.vtk import VtkWriter
 
         super().__init__(variant)
-        self.writer = VtkWriter(out_dir, name, rest, triangles, resume_time)
+        self.writer = VtkWriter(out_dir, name, rest, triangles, resume_time, compress)
         self.files.append(self.writer.path)
 
     def record(self, sim, frames) -> None:

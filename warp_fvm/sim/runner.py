@@ -33,7 +33,8 @@ log = logging.getLogger("warp_fvm")
 class OutputOptions:
     """usd: the stage (``usd_thickness`` [m] > 0 extrudes it to a slab, ``usd_color`` a field
     of ``core.fields.FIELDS`` colours it, ``usd_chunk_frames`` frames per chunk file, default
-    about 16 MB); vtk: the ParaView series; plot: energy.png (skipped with a warning without
+    about 4 MB); vtk: the ParaView series (``vtk_compress``: ``none``, raw binary, or
+    ``zlib``); plot: energy.png (skipped with a warning without
     matplotlib); flush_seconds: how often the open files are saved."""
 
     usd: bool = True
@@ -43,6 +44,7 @@ class OutputOptions:
     plot: bool = True
     flush_seconds: float = 5.0
     usd_chunk_frames: int | None = None
+    vtk_compress: str = "none"
 
 
 @dataclass(frozen=True)
@@ -132,7 +134,7 @@ def scene_recorders(scene: Scene, out_dir: Path, outputs: OutputOptions, *,
     if outputs.vtk:
         recorders.append(VtkRecorder(out_dir, scene.name, scene.mesh.vertices,
                                      scene.mesh.triangles, variant=variant,
-                                     resume_time=resume_time))
+                                     resume_time=resume_time, compress=outputs.vtk_compress))
     return recorders
 
 
@@ -187,7 +189,8 @@ def run_scene(scene: Scene, device=None, out_dir: str | Path | None = None, *,
             "max_steps": control.max_steps, "deterministic": execution.deterministic,
             "assembly": execution.assembly, "vtk": outputs.vtk,
             "usd_thickness": outputs.usd_thickness, "usd_color": outputs.usd_color,
-            "plot": outputs.plot, "usd_chunk_frames": outputs.usd_chunk_frames})
+            "plot": outputs.plot, "usd_chunk_frames": outputs.usd_chunk_frames,
+            "vtk_compress": outputs.vtk_compress})
     return _run(sim, out_dir, outputs, control)
 
 
