@@ -140,7 +140,6 @@ def test_deterministic_mode_matches_default_on_cpu(tmp_path):
 @pytest.mark.parametrize("overrides, words", [
     (["fixed=[]", "gravity.acceleration=[0,-9.81]"], "the free body just falls"),
     (["time.dt=0.006", "time.duration=0.012"], "exceeds the predicted critical step"),
-    (["probe.point=[10,10]"], "far" if False else "from the nearest vertex"),
 ])
 def test_warnings(overrides, words, tmp_path, capsys):
     code = main(["run", "cantilever_gravity", "--out", str(tmp_path / "o"), "--no-usd",
@@ -148,6 +147,16 @@ def test_warnings(overrides, words, tmp_path, capsys):
     err = capsys.readouterr().err
     assert code in (0, 3)
     assert any(line.startswith("warning: ") and words in line for line in err.splitlines()), err
+
+
+def test_probe_outside_the_body_exits_2(tmp_path, capsys):
+    """Once a warning ("from the nearest vertex"), now an input error naming key and value."""
+    code = main(["run", "cantilever_gravity", "--out", str(tmp_path / "o"), "--no-usd",
+                 "--set", "probe.point=[10,10]"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and not (tmp_path / "o").exists()
+    assert "probe.point = [10.0, 10.0]: is outside the body, 10.6 m from its nearest boundary "
+    "point [3, 0.75]" in err, err
 
 
 def test_no_warning_for_plain_scene(tmp_path, capsys):

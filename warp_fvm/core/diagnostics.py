@@ -32,7 +32,8 @@ class Frame:
 
     external_work: work of the tractions (and control forces) so far; total = kinetic +
     elastic + gravity − external_work, which the exact dynamics conserves; probe_ux/uy: the
-    displacement x − X of the probe point.
+    displacement x − X of the (first) probe point; probes: (ux, uy) of each further probe,
+    flattened (the series columns ``probe_<name>_ux``, ``probe_<name>_uy``).
     """
 
     step: int
@@ -45,9 +46,11 @@ class Frame:
     min_det_f: float
     probe_ux: float
     probe_uy: float
+    probes: tuple[float, ...] = ()
 
     def row(self) -> tuple:
-        return tuple(asdict(self)[c] for c in SERIES_COLUMNS)
+        values = asdict(self)
+        return tuple(values[c] for c in SERIES_COLUMNS) + tuple(self.probes)
 
 
 @functools.cache

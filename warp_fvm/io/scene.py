@@ -95,11 +95,18 @@ class Scene:
     tractions: tuple[Traction, ...]
     stretch: tuple[float, float]  # initial x = origin + stretch (X − origin)
     velocity: tuple[float, float]  # initial velocity [m/s]
-    probe: tuple[float, float]  # material point whose nearest vertex is tracked [m]
+    probe: tuple[float, float]  # the first probe's material point [m] (columns probe_ux/uy)
     damping: float = 0.0  # mass-proportional damping c [1/s]; 0: off
     integrator: Integrator = Integrator()
     dt_auto: bool = False  # time.dt was "auto" (resolved from the critical step)
     raw: dict = field(repr=False, compare=False, default_factory=dict)
+    probes: tuple[tuple[str, tuple[float, float]], ...] = ()  # every probe: (columns, point)
+
+    @property
+    def probe_points(self) -> list[tuple[str, tuple[float, float]]]:
+        """(column prefix, material point [m]) of each probe: the first is ``probe``
+        (probe_ux, probe_uy), the others ``probe_<name>``."""
+        return list(self.probes) or [("probe", self.probe)]
 
 
 def _read_mesh(t: Table) -> tuple[meshlib.TriMesh, tuple[float, float]]:
@@ -250,15 +257,43 @@ def parse_scene(data: dict, source: str = "<scene>", default_name: str = "scene"
     origin = init.numbers("origin", 2, list(origin))
     init.finish()
 
-    lo, hi = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
-    probe = (float(hi[0]), float(0.5 * (lo[1] + hi[1])))  # default: middle of the far end
-    p = root.table("probe")
-    if p is not None:
-        probe = p.numbers("point", 2)
-        p.finish()
+    probes = _probes(root, mesh)
     root.finish()
     return Scene(name, source, precision, mesh, origin, material, time, gravity, tuple(fixed),
-                 tuple(tractions), stretch, velocity, probe, damping, integrator, dt_auto, raw)
+                 tuple(tractions), stretch, velocity, probes[0][1], damping, integrator, dt_auto,
+                 raw, tuple(probes))
+
+
+def _probes(root: Table, mesh: meshlib.TriMesh) -> list[tuple[str, tuple[float, float]]]:
+    """``[probe]`` or ``[[probe]]``: (column prefix, point) of each; the first is ``probe``,
+    the others ``probe_<name>`` (name default: the index). A point outside the body is an
+    error; without any, the middle of the mesh's right end (snapped onto the body)."""
+    from ..core.probes import probe_at
+
+    single = isinstance(root.data.get("probe"), dict)  # [probe]: keys named probe.point
+    tables = [root.table("probe")] if single else root.tables("probe")
+    if not tables:
+        lo, hi = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
+        probe = probe_at(mesh, (float(hi[0]), float(0.5 * (lo[1] + hi[1]))))
+        X = mesh.vertices[list(probe.vertices)]
+        point = np.asarray(probe.weights) @ X
+        return [("probe", (float(point[0]), float(point[1])))]
+    out, names = [], set()
+    for i, p in enumerate(tables):
+        point = p.numbers("point", 2)
+        name = p.string("name", str(i)) if i else None
+        p.finish()
+        if name is not None:
+            if not re.fullmatch(r"[A-Za-z0-9_]+", name) or name in names:
+                raise p.error("name", "must be letters, digits or '_', unique among the probes",
+                              name)
+            names.add(name)
+        try:
+            probe_at(mesh, point, outside="error")
+        except ValueError as exc:
+            raise p.error("point", str(exc), list(point)) from None
+        out.append(("probe" if i == 0 else f"probe_{name}", point))
+    return out
 
 
 def check_steps(time: Time, source: str) -> None:

@@ -14,16 +14,24 @@ from ..core.diagnostics import SERIES_COLUMNS, Frame
 HEADER = ",".join(SERIES_COLUMNS)
 
 
+def probe_columns(prefixes) -> tuple[str, ...]:
+    """The series columns of the probes after the first: ``<prefix>_ux``, ``<prefix>_uy``."""
+    return tuple(f"{p}_{c}" for p in prefixes for c in ("ux", "uy"))
+
+
 def format_row(frame: Frame) -> str:
     return ",".join(repr(v) if isinstance(v, float) else str(v) for v in frame.row())
 
 
 class SeriesWriter:
     """Write ``path`` row by row. ``keep_until_step``: continue an earlier file (resume),
-    keeping its rows up to that step."""
+    keeping its rows up to that step; ``extra``: the columns after ``SERIES_COLUMNS`` (further
+    probes, ``Frame.probes``)."""
 
-    def __init__(self, path: str | Path, keep_until_step: int | None = None):
+    def __init__(self, path: str | Path, keep_until_step: int | None = None,
+                 extra: tuple[str, ...] = ()):
         self.path = Path(path)
+        header = ",".join(SERIES_COLUMNS + tuple(extra))
         self.partial = self.path.with_name(self.path.name + ".partial")
         kept = []
         if keep_until_step is not None:
@@ -31,7 +39,7 @@ class SeriesWriter:
             lines = source.read_text(encoding="utf-8").splitlines()[1:] if source.exists() else []
             kept = [ln for ln in lines if ln and int(ln.split(",", 1)[0]) <= keep_until_step]
         with open(self.partial, "w", encoding="utf-8", newline="\n") as f:
-            f.write("\n".join([HEADER] + kept) + "\n")
+            f.write("\n".join([header] + kept) + "\n")
         self._file = open(self.partial, "a", encoding="utf-8", newline="\n")
 
     def write(self, frame: Frame) -> None:

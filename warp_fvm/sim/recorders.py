@@ -44,12 +44,14 @@ class Recorder:
 
 
 class SeriesRecorder(Recorder):
-    """``series.csv``: one row per frame of ``variant`` (``io/series.py``)."""
+    """``series.csv``: one row per frame of ``variant`` (``io/series.py``); ``extra``: the
+    columns of further probes."""
 
-    def __init__(self, path: Path, variant: int = 0, resume_step: int | None = None):
+    def __init__(self, path: Path, variant: int = 0, resume_step: int | None = None,
+                 extra: tuple[str, ...] = ()):
         super().__init__()
         self.variant = variant
-        self.writer = SeriesWriter(path, resume_step)
+        self.writer = SeriesWriter(path, resume_step, extra)
         self.files.append(self.writer.path)
 
     def record(self, sim, frames) -> None:

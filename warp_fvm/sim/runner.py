@@ -20,6 +20,7 @@ from typing import Callable
 from ..errors import SimulationFailure
 from ..io import checkpoint as ckpt
 from ..io.scene import Scene, parse_scene
+from ..io.series import probe_columns
 from .advice import scene_warnings
 from .loop import run_loop
 from .recorders import (CallbackRecorder, CheckpointRecorder, EnergyPlotRecorder,
@@ -122,7 +123,8 @@ def scene_recorders(scene: Scene, out_dir: Path, outputs: OutputOptions, *,
     out_dir.mkdir(parents=True, exist_ok=True)
     every = scene.time.output_every
     resume_time = None if resume_step is None else resume_step * scene.time.dt
-    recorders = [SeriesRecorder(out_dir / "series.csv", variant, resume_step)]
+    extra = probe_columns(prefix for prefix, _ in scene.probe_points[1:])
+    recorders = [SeriesRecorder(out_dir / "series.csv", variant, resume_step, extra)]
     if outputs.usd:
         recorders.insert(0, UsdRecorder(out_dir / f"{scene.name}.usd", scene.name,
                                         scene.mesh.triangles, scene.time.frames_per_second,

@@ -40,7 +40,8 @@ class Simulation:
         scene = resolve(scene)
         model = build_model(scene, device, deterministic=deterministic)
         self._setup(model, scene_solver(model, scene, assembly), scene.time.dt,
-                    [probe_at(scene.mesh, scene.probe)], scene.integrator.energy_growth,
+                    [tuple(probe_at(scene.mesh, p) for _, p in scene.probe_points)],
+                    scene.integrator.energy_growth,
                     use_graph)
         self.scene, self.name = scene, scene.name
         self.assembly = assembly
@@ -53,8 +54,9 @@ class Simulation:
         """A simulation of an already built ``model`` and ``solver`` with step ``dt`` [s] and
         ``output_every`` steps per output frame.
 
-        probes: one ``Probe`` per variant (global vertex indices); default the middle of each
-        variant's right end. scene: the scene it came from, if any (kept as ``.scene``)."""
+        probes: per variant a ``Probe`` or a tuple of them (global vertex indices; the first
+        gives probe_ux/uy, the others ``Frame.probes``); default the middle of each variant's
+        right end. scene: the scene it came from, if any (kept as ``.scene``)."""
         self = cls.__new__(cls)
         if probes is None:
             probes = []
@@ -70,7 +72,8 @@ class Simulation:
     def _setup(self, model, solver, dt, probes, energy_growth, use_graph) -> None:
         self.model, self.solver, self.device = model, solver, model.device
         self.dt = float(dt)
-        self.probes = list(probes)
+        self.probe_sets = [tuple(p) if isinstance(p, (tuple, list)) else (p,) for p in probes]
+        self.probes = [ps[0] for ps in self.probe_sets]  # the first probe of each variant
         self.state = model.state()
         self._spare = None if solver.in_place else model.state()
         for s in (self.state, self._spare):
@@ -197,20 +200,22 @@ class Simulation:
         work = self.state.work.numpy()
         if self.control is not None:
             work = work + self.control.work.numpy()
-        if len(self.probes) == 1:  # copy only the probe's vertices
-            lo, hi = min(self.probes[0].vertices), max(self.probes[0].vertices) + 1
+        if len(self.probe_sets) == 1:  # copy only the vertices the probes need
+            used = [v for p in self.probe_sets[0] for v in p.vertices]
+            lo, hi = min(used), max(used) + 1
             x = self.state.x[lo:hi].numpy()
         else:
             lo, x = 0, self.state.x.numpy()
         frames = []
-        for i, p in enumerate(self.probes):
-            u = p.displacement(x, m.rest, base=lo)
+        for i, probes in enumerate(self.probe_sets):
+            u, *more = [p.displacement(x, m.rest, base=lo) for p in probes]
             kinetic, elastic, gravity = (float(r.kinetic[i]), float(r.elastic[i]),
                                          float(r.gravity[i]))
             w = float(work[i])
             frames.append(Frame(self.step_count, self.time, kinetic, elastic, gravity, w,
                                 kinetic + elastic + gravity - w, float(r.min_det_f[i]),
-                                float(u[0]), float(u[1])))
+                                float(u[0]), float(u[1]),
+                                tuple(float(c) for uk in more for c in uk)))
         return frames
 
     def diagnostics(self) -> Frame:

@@ -126,8 +126,8 @@ def stacked_simulation(scenes: list[Scene], device=None,
         builder.add_builder(builder_from_scene(scene))
     model = builder.finalize(device)
     first = scenes[0]
-    probes = [probe_at(s.mesh, s.probe).offset(int(model.vertex_offsets[i]))
-              for i, s in enumerate(scenes)]
+    probes = [tuple(probe_at(s.mesh, p).offset(int(model.vertex_offsets[i]))
+                    for _, p in s.probe_points) for i, s in enumerate(scenes)]
     return Simulation.from_model(model, scene_solver(model, first), dt=first.time.dt,
                                  output_every=first.time.output_every, probes=probes,
                                  energy_growth=first.integrator.energy_growth,
