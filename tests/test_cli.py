@@ -160,3 +160,66 @@ def test_quiet_prints_no_summary(tmp_path, capsys):
     assert main(["run", "free_compressed", "--out", str(tmp_path / "o"), "--quiet", "--no-usd",
                  "--no-plot", "--set", "time.duration=0.02"]) == 0
     assert capsys.readouterr().out == ""
+
+
+def test_progress_lines_in_a_log():
+    """Not a terminal (CI, nohup, notebooks): a plain line every log_interval seconds with
+    percent, simulated time, steps/s and time left."""
+    import io
+
+    from warp_fvm.cli.console import Progress
+
+    log = io.StringIO()
+    p = Progress(log, log_interval=0.0)
+    for step in range(0, 1001, 250):
+        p(step, 1000, step * 1e-3)
+    p.close()
+    lines = log.getvalue().splitlines()
+    assert len(lines) == 4 and all(line.startswith("progress: ") for line in lines)
+    assert lines[-1].startswith("progress: 100.0% t = 1 of 1 s, step 1,000 of 1,000, ")
+    assert "steps/s" in lines[0] and lines[0].endswith(" left") and "\r" not in log.getvalue()
+    quiet = io.StringIO()
+    q = Progress(quiet)  # the default interval, 10 s: a short run prints nothing
+    q(0, 10, 0.0)
+    q(5, 10, 0.5)
+    q.close()
+    assert quiet.getvalue() == ""
+
+
+def test_progress_gets_the_simulated_time(tmp_path):
+    from warp_fvm import OutputOptions, RunControl, run_scene
+
+    seen = []
+    run_scene(load_scene("free_compressed", ["time.duration=0.02"]), "cpu", tmp_path,
+              outputs=OutputOptions(usd=False, plot=False),
+              control=RunControl(on_frame=lambda step, total, t: seen.append((step, total, t))))
+    assert seen[-1] == (20, 20, pytest.approx(0.02)) and len(seen) == 3
+    two = []
+    run_scene(load_scene("free_compressed", ["time.duration=0.02"]), "cpu", tmp_path,
+              outputs=OutputOptions(usd=False, plot=False),
+              control=RunControl(on_frame=lambda step, total: two.append(step)))
+    assert two == [0, 10, 20]
+
+
+def test_version_and_scene_descriptions(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["--version"])
+    assert exit_.value.code == 0
+    out = capsys.readouterr().out
+    assert out.startswith("warp-fvm 0.1.0 (warp-lang ") and "usd-core" in out
+    assert main(["scenes"]) == 0
+    lines = {line.split()[0]: line for line in capsys.readouterr().out.splitlines()}
+    assert "bending under its own weight." in lines["cantilever_gravity"]
+    assert lines["cantilever_traction"].endswith("(Fig. 13): downward traction on the free end, "
+                                                 "no gravity.")
+    assert all(line.count("\n") == 0 for line in lines.values())
+
+
+def test_cpu_run_prints_no_cuda_notice(tmp_path):
+    """Warp's native "no CUDA driver" notice does not concern a CPU run: nothing on stderr."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.run([sys.executable, "-m", "warp_fvm", "run", "free_compressed", "--quiet",
+                           "--no-usd", "--no-plot", "--set", "time.duration=0.01",
+                           "--out", str(tmp_path / "o")], capture_output=True, text=True,
+                          env=env, cwd=tmp_path)
+    assert proc.returncode == 0 and proc.stderr == "" and proc.stdout == ""

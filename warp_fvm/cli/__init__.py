@@ -30,12 +30,29 @@ COMMANDS = {"run": run.cmd_run, "resume": run.cmd_resume, "sweep": run.cmd_sweep
             "scenes": run.cmd_scenes, "render": render.cmd_render}
 
 
+def version() -> str:
+    """``warp-fvm X (warp-lang Y, usd-core Z, Python V)`` from the installed distributions."""
+    from importlib import metadata
+
+    def of(dist: str) -> str:
+        try:
+            return metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            return "not installed"
+
+    from .. import __version__
+
+    return (f"warp-fvm {__version__} (warp-lang {of('warp-lang')}, usd-core {of('usd-core')}, "
+            f"Python {sys.version.split()[0]})")
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="warp-fvm",
         description="Dynamic hyperelastic solids in 2D: vertex-centred finite volumes on\n"
                     "triangle meshes, Saint Venant-Kirchhoff, NVIDIA Warp kernels.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--version", action="version", version=version())
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     run.add_parsers(sub)
     render.add_parser(sub)

@@ -1,16 +1,20 @@
-"""The console side of the CLI: exit codes, the error and warning lines, signals, the device,
-and a one-line progress display.
+"""The console side of the CLI: exit codes, the error and warning lines, signals, the device
+(with Warp's native start-up notices filtered) and the progress display.
 
-The progress line (percent, steps, steps/s and time left) is shown only when stderr is a
-terminal and the run has lasted ``delay`` seconds, refreshed at most every ``interval`` seconds,
-and closed with a newline; otherwise it prints nothing.
+Progress: on a terminal, one line (bar, percent, steps, simulated time, steps/s, time left)
+redrawn in place once the run has lasted ``delay`` seconds, at most every ``interval``
+seconds, and closed with a newline. Elsewhere (CI logs, nohup, a notebook's captured stderr)
+a plain line every ``log_interval`` seconds (10 by default):
+``progress: 43.1% t = 1.724 of 4 s, step 4,310 of 10,000, 6,204 steps/s, 0:00:01 left``.
 """
 
 from __future__ import annotations
 
 import logging
+import os
 import signal
 import sys
+import tempfile
 import time
 
 from ..errors import SceneError
@@ -33,14 +37,41 @@ def install_log_handler() -> None:
         logger.propagate = False
 
 
+# Printed by Warp's native library (to file descriptor 2, past sys.stderr) when it finds no CUDA
+# driver: it concerns a run only when the run asked for a CUDA device.
+CUDA_DRIVER_NOTICE = "Could not find or load the NVIDIA CUDA driver"
+
+
+def init_warp(keep_cuda_notices: bool) -> None:
+    """``wp.init()`` with what it prints on file descriptor 2 captured and passed on to stderr,
+    less the missing-CUDA-driver notice unless ``keep_cuda_notices``."""
+    import warp as wp
+
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as captured:
+        os.dup2(captured.fileno(), 2)
+        try:
+            wp.init()
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        captured.seek(0)
+        text = captured.read().decode("utf-8", "replace")
+    for line in text.splitlines():
+        if keep_cuda_notices or CUDA_DRIVER_NOTICE not in line:
+            print(line, file=sys.stderr)
+
+
 def select_device(name: str):
-    """The Warp device ``name``; SceneError (``--device``) when it is not available."""
+    """The Warp device ``name``; SceneError (``--device``) when it is not available. Warp's
+    missing-driver notice is dropped for CPU runs (it does not concern them)."""
     import warp as wp
 
     from ..runtime import quiet
 
     quiet()
-    wp.init()
+    init_warp(keep_cuda_notices=name.startswith("cuda"))
     try:
         return wp.get_device(name)
     except (RuntimeError, ValueError):
@@ -89,31 +120,50 @@ def report(result, source: str, quiet: bool = False, failure: str | None = None)
 
 
 class Progress:
-    def __init__(self, stream=None, delay: float = 2.0, interval: float = 0.25, width: int = 24):
+    """Progress of a run on ``stream`` (default stderr), called as ``(step, total, time)`` at
+    each frame (``time`` [s] simulated, optional); see the module docstring. ``tty`` forces the
+    terminal (True) or the log-line (False) display; default: ``stream.isatty()``."""
+
+    def __init__(self, stream=None, delay: float = 2.0, interval: float = 0.25, width: int = 24,
+                 log_interval: float = 10.0, tty: bool | None = None):
         self.stream = stream if stream is not None else sys.stderr
         self.delay, self.interval, self.width = delay, interval, width
-        self.enabled = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.log_interval = log_interval
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)()) if tty is None else tty
         self.start = time.perf_counter()
         self._shown = self._last = 0.0
         self._first_step = None
 
-    def __call__(self, step: int, total: int) -> None:
-        """Report that ``step`` of ``total`` steps are done."""
+    def __call__(self, step: int, total: int, sim_time: float | None = None) -> None:
+        """Report that ``step`` of ``total`` steps are done, at simulated time ``sim_time``."""
         now = time.perf_counter()
         if self._first_step is None:
-            self._first_step, self.start = step, now
+            self._first_step, self.start, self._last = step, now, now
             return
-        if not self.enabled or now - self.start < self.delay or now - self._last < self.interval:
+        wait = self.delay if self.tty else self.log_interval
+        if now - self.start < wait or now - self._last < (self.interval if self.tty
+                                                          else self.log_interval):
             return
         self._last = now
         rate = (step - self._first_step) / max(now - self.start, 1e-9)
         left = (total - step) / rate if rate > 0 else float("inf")
-        done = int(self.width * step / max(total, 1))
-        eta = time.strftime("%H:%M:%S", time.gmtime(left)) if left < 8.64e4 else "--:--:--"
-        self.stream.write(f"\r[{'#' * done}{'.' * (self.width - done)}] {100 * step / total:5.1f}% "
-                          f"{step:,}/{total:,} steps  {rate:,.0f} steps/s  ETA {eta} ")
+        pct = 100 * step / max(total, 1)
+        clock = ""
+        if sim_time is not None and step > 0:
+            clock = f"t = {sim_time:.4g} of {sim_time * total / step:.4g} s"
+        if self.tty:
+            done = int(self.width * step / max(total, 1))
+            eta = time.strftime("%H:%M:%S", time.gmtime(left)) if left < 8.64e4 else "--:--:--"
+            self.stream.write(f"\r[{'#' * done}{'.' * (self.width - done)}] {pct:5.1f}% "
+                              f"{step:,}/{total:,} steps  {clock + '  ' if clock else ''}"
+                              f"{rate:,.0f} steps/s  ETA {eta} ")
+            self._shown = now
+        else:
+            eta = (f"{int(left // 3600)}:{time.strftime('%M:%S', time.gmtime(left))}"
+                   if left < 3.6e8 else "?")
+            self.stream.write(f"progress: {pct:.1f}% {clock + ', ' if clock else ''}step "
+                              f"{step:,} of {total:,}, {rate:,.0f} steps/s, {eta} left\n")
         self.stream.flush()
-        self._shown = now
 
     def close(self) -> None:
         if self._shown:

@@ -10,11 +10,13 @@ from .console import EXIT_OK, Progress, StopFlag, report, select_device
 
 RUN_DESCRIPTION = """\
 Simulate a scene and print a summary. Writes into DIR (default out/<name>):
-  <name>.usd     animated USD stage (unless --no-usd)
-  series.csv     per frame: energies [J], min det F, probe displacement [m]
+  <name>.usd     animated USD stage (unless --no-usd), frame k at time code k,
+                 real speed; its frames are value clips in <name>_clips/
+  series.csv     per frame: energies [J], min det F, probe displacements [m]
   energy.png     energies against time (unless --no-plot; needs matplotlib)
   run.json       scene and options, for 'warp-fvm resume' and 'warp-fvm render'
-  vtk/, <name>.pvd  ParaView time series (with --vtk)"""
+  vtk/, <name>.pvd  ParaView time series (with --vtk)
+Progress goes to stderr: a redrawn line on a terminal, else a line every 10 s."""
 
 
 SWEEP_DESCRIPTION = """\
@@ -106,8 +108,9 @@ def add_parsers(sub) -> None:
     resume.add_argument("dir", type=Path, metavar="DIR", help="the run's output folder")
     add_device_flags(resume)
     sub.add_parser("scenes", help="list the built-in scenes",
-                   description="List the scenes shipped with warp-fvm (name and file); "
-                               "'warp-fvm run NAME' runs one.")
+                   description="List the scenes shipped with warp-fvm, each with the first "
+                               "sentence of its file's leading comment; 'warp-fvm run NAME' "
+                               "runs one.")
 
 
 def cmd_run(args) -> int:
@@ -181,8 +184,11 @@ def cmd_resume(args) -> int:
 
 
 def cmd_scenes(_args) -> int:
-    from ..io.scene import BUILTIN_DIR, builtin_scenes
+    from ..io.scene import BUILTIN_DIR, builtin_scenes, scene_description
 
-    for name in builtin_scenes():
-        print(f"{name:28s} {BUILTIN_DIR / (name + '.toml')}")
+    names = builtin_scenes()
+    width = max(map(len, names)) + 2
+    for name in names:
+        print(f"{name:{width}s}{scene_description(BUILTIN_DIR / (name + '.toml'))}")
+    print(f"(files in {BUILTIN_DIR}; 'warp-fvm run NAME' runs one)")
     return EXIT_OK

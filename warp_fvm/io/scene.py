@@ -319,6 +319,19 @@ def builtin_scenes() -> list[str]:
     return sorted(p.stem for p in BUILTIN_DIR.glob("*.toml"))
 
 
+def scene_description(path: str | Path) -> str:
+    """The first sentence of a scene file's leading comment (its ``#`` lines before any key),
+    on one line; "" without one."""
+    words = []
+    for line in Path(path).read_text(encoding="utf-8").splitlines():
+        if not line.startswith("#"):
+            break
+        words += line.lstrip("#").split()
+    text = " ".join(words)
+    end = re.search(r"[.!?](?=\s+[A-Z]|$)", text)  # not "Fig. 13"
+    return text[: end.start() + 1] if end else text
+
+
 def load_scene(path: str | Path, overrides=(), *, usd_fps: float | None = None) -> Scene:
     """Read, override (``KEY=VALUE`` strings) and validate a scene file. ``usd_fps`` [1/s]
     (``--usd-fps``) sets ``time.usd_fps`` in place of the file's ``time.output_every``."""

@@ -9,6 +9,7 @@ serves one variant (``variant``) of a stacked simulation.
 
 from __future__ import annotations
 
+import inspect
 from pathlib import Path
 
 import numpy as np
@@ -162,14 +163,25 @@ class CheckpointRecorder(Recorder):
 
 
 class CallbackRecorder(Recorder):
-    """Calls ``on_frame(step, total)`` at each frame (progress displays)."""
+    """Calls ``on_frame(step, total)`` at each frame (progress displays), or ``on_frame(step,
+    total, time)`` with the simulated time [s] when it takes three arguments."""
 
     def __init__(self, on_frame, total: int):
         super().__init__()
         self.on_frame, self.total = on_frame, total
+        try:
+            params = inspect.signature(on_frame).parameters.values()
+        except (TypeError, ValueError):
+            params = ()
+        self.with_time = sum(p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)
+                             for p in params) >= 3 or any(p.kind == p.VAR_POSITIONAL
+                                                          for p in params)
 
     def record(self, sim, frames) -> None:
-        self.on_frame(sim.step_count, self.total)
+        if self.with_time:
+            self.on_frame(sim.step_count, self.total, sim.time)
+        else:
+            self.on_frame(sim.step_count, self.total)
 
 
 class EnergyPlotRecorder(Recorder):

@@ -61,9 +61,10 @@ class ExecutionOptions:
 @dataclass(frozen=True)
 class RunControl:
     """max_steps: stop earlier than the scene's duration; checkpoint_every: save the state every
-    N output frames; should_stop(): polled between frames; on_frame(step, total): called at each
-    frame; keep_frames=False keeps only the first and latest frame in ``RunResult.frames`` (the
-    files hold them all), so that memory stays flat in long runs."""
+    N output frames; should_stop(): polled between frames; on_frame(step, total), or
+    on_frame(step, total, time) with the simulated time [s]: called at each frame;
+    keep_frames=False keeps only the first and latest frame in ``RunResult.frames`` (the files
+    hold them all), so that memory stays flat in long runs."""
 
     max_steps: int | None = None
     checkpoint_every: int | None = None
