@@ -114,6 +114,20 @@ def test_render_animation(run_dir, tmp_path):
         assert im.info["duration"] == 100
 
 
+@charts
+def test_bare_animation_name_goes_beside_the_pictures(run_dir, tmp_path, monkeypatch):
+    """--animate run.gif: into OUT (default the run folder), not the current folder;
+    ./run.gif: the current folder."""
+    monkeypatch.chdir(tmp_path)
+    out = tmp_path / "pics"
+    assert main(["render", str(run_dir), "--frames", "0", "--animate", "a.gif", "--stride", "5",
+                 "--out", str(out)]) == 0
+    assert (out / "a.gif").exists() and not (tmp_path / "a.gif").exists()
+    assert main(["render", str(run_dir), "--frames", "0", "--animate", "./b.gif", "--stride",
+                 "5", "--out", str(out)]) == 0
+    assert (tmp_path / "b.gif").exists() and not (out / "b.gif").exists()
+
+
 def test_picture_data_match_the_simulation(run_dir, cpu):
     """Positions from the stage, fields and forces from the model: as the simulation has them."""
     from warp_fvm.io.runfolder import RunFolder

@@ -53,12 +53,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help=f"colour the triangles by {', '.join(FIELDS)} (default: energy)")
     p.add_argument("--out", type=Path, default=None, metavar="OUT",
                    help="folder for the pictures (default: DIR)")
-    p.add_argument("--animate", type=Path, default=None, metavar="FILE",
+    p.add_argument("--animate", default=None, metavar="FILE",
                    help="also write an animation of the frames (every --stride-th, last included) "
-                        "to FILE.gif or FILE.mp4")
+                        "to FILE.gif or FILE.mp4; a bare name (run.gif) goes into OUT beside the "
+                        "pictures, ./run.gif into the current folder")
     p.add_argument("--fps", type=float, default=25.0,
                    help="animation frames per second (default: 25; the run's real speed is "
-                        "1 / (dt * output_every))")
+                        "1 / (dt * output_every), the USD stage's framesPerSecond)")
     p.add_argument("--stride", type=int, default=1, metavar="N",
                    help="animate every N-th frame (default: 1)")
     return p

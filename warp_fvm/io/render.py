@@ -6,6 +6,7 @@ recomputed with the model (``io/plots.py``). Raises ``SceneError`` for bad input
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from ..core.fields import FIELDS
@@ -20,7 +21,9 @@ def render(run_dir: str | Path, *, frames: list[int] | None = None,
     frames: output frame indices (row k of series.csv), or steps: step numbers that were
     output (default: the first, middle and last frame); field: one of ``FIELDS``; out: folder
     of ``frame_NNNN_FIELD.png`` (default ``run_dir``); animate: also write every
-    ``stride``-th frame (last included) as a .gif or .mp4 at ``fps`` frames per second.
+    ``stride``-th frame (last included) as a .gif or .mp4 at ``fps`` frames per second; a
+    bare file name (``run.gif``, no folder) goes into ``out`` beside the pictures, a path with
+    a folder (``./run.gif``, ``/tmp/run.gif``) where it says.
     """
     if field not in FIELDS:
         raise SceneError(f"unknown field (choose {', '.join(FIELDS)})", "--field", None, field)
@@ -56,6 +59,8 @@ def render(run_dir: str | Path, *, frames: list[int] | None = None,
     painter = FramePainter(run_folder, chosen + animated, field)
     out = run_dir if out is None else Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    if animate is not None and not os.path.dirname(str(animate)):
+        animate = out / str(animate)
     written = [painter.png(k, out / f"frame_{k:04d}_{field}.png") for k in chosen]
     if animate is not None:
         written.append(write_animation(animate, [painter.rgb(k) for k in animated], fps))
