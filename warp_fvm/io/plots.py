@@ -3,8 +3,9 @@
 * ``energy_plot``: the energies of series.csv against time [s] (as the seed's Figs. 17–19): top,
   kinetic, elastic, gravity (potential relative to the start), −external work (when tractions
   did work) and the total; bottom, the total alone with its running mean
-  mean_k = (1/(k+1)) Σ_{j≤k} total_j, on its own scale, so that its drift shows. Dotted lines mark
-  when tractions are applied (start > 0) and released (finite stop).
+  mean_k = (1/(k+1)) Σ_{j≤k} total_j on top, on its own scale, and its drift written out.
+  Dotted lines mark when tractions are applied (start > 0) and released (finite stop). Long
+  series (more samples than twice the pixel columns) are drawn as min/max bands per column.
 * ``FramePainter``: the deformed mesh at a frame (seed Figs. 9–16), triangles coloured by a field
   of ``fields.FIELDS`` with a colour bar, black arrows for the vertex velocities and blue
   arrows for the total nodal forces (``fields.nodal_forces``); the rest shape is drawn dashed.
@@ -51,22 +52,78 @@ def read_series(path: str | Path) -> dict[str, np.ndarray]:
     return {name: data[:, i] for i, name in enumerate(rows[0])}
 
 
+def envelope(t: np.ndarray, y: np.ndarray, columns: int):
+    """Min/max decimation: ``columns`` bins of consecutive samples; per bin its middle time,
+    the minimum, maximum and mean of ``y`` (arrays [columns]). None when ``y`` has at most
+    2 × columns samples (then draw it as it is)."""
+    n = len(y)
+    if n <= 2 * columns:
+        return None
+    starts = np.linspace(0, n, columns + 1).astype(np.int64)[:-1]
+    counts = np.diff(np.append(starts, n))
+    return (0.5 * (t[starts] + t[starts + counts - 1]), np.minimum.reduceat(y, starts),
+            np.maximum.reduceat(y, starts), np.add.reduceat(y, starts) / counts)
+
+
+def drift(t: np.ndarray, total: np.ndarray) -> tuple[float, float]:
+    """(drift [J], duration [s]): the mean total of the last tenth of the frames minus that of
+    the first tenth (the band's own oscillation averages out), over the run's duration."""
+    k = max(1, len(total) // 10)
+    return float(total[-k:].mean() - total[:k].mean()), float(t[-1] - t[0])
+
+
+def moving_mean(y: np.ndarray, window: int) -> np.ndarray:
+    """Mean of ``y`` over the ``window`` samples centred on each (fewer at the ends) [len(y)]."""
+    window = max(1, min(int(window), len(y)))
+    c = np.concatenate([[0.0], np.cumsum(y, dtype=np.float64)])
+    i = np.arange(len(y))
+    lo, hi = np.maximum(i - window // 2, 0), np.minimum(i + (window + 1) // 2, len(y))
+    return (c[hi] - c[lo]) / (hi - lo)
+
+
+def _curve(ax, t, y, columns, **style):
+    """``y`` as a line; for long series its min/max band per pixel column, with its moving
+    mean over 1/64 of the run on top (``style`` has ``color``)."""
+    env = envelope(t, y, columns)
+    if env is None:
+        return ax.plot(t, y, **style)
+    tc, lo, hi, _ = env
+    ax.fill_between(tc, lo, hi, color=style["color"], alpha=0.25, linewidth=0, zorder=1)
+    smooth = envelope(t, moving_mean(y, len(y) // 64), columns)[3]
+    return ax.plot(tc, smooth, linewidth=1.0, zorder=2, **style)
+
+
 def energy_figure(series: dict[str, np.ndarray], scene=None):
-    """The energy figure of a series (``read_series``); ``scene`` adds traction marks and title."""
+    """The energy figure of a series (``read_series``); ``scene`` adds traction marks and title.
+
+    Series longer than twice the plot's width in pixels are drawn as min/max bands per pixel
+    column with their moving means (over 1/64 of the run) on top, so that 10⁵ frames stay
+    readable; the running mean of the total is drawn over its band, and the drift of the total
+    is written in the lower panel (``drift``)."""
     fig = _figure((8.0, 6.0))
     top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=(2, 1))
+    columns = int(fig.get_figwidth() * fig.dpi * 0.8)  # about the axes' width in pixels
     t, total = series["time"], series["total"]
-    top.plot(t, series["kinetic"], label="kinetic")
-    top.plot(t, series["elastic"], label="elastic")
-    top.plot(t, series["gravity"], label="gravity")
+    _curve(top, t, series["kinetic"], columns, color="C0", label="kinetic")
+    _curve(top, t, series["elastic"], columns, color="C1", label="elastic")
+    _curve(top, t, series["gravity"], columns, color="C2", label="gravity")
     if np.any(series["external_work"] != 0.0):
-        top.plot(t, -series["external_work"], label="− external work", color="C4")
-    top.plot(t, total, color="k", label="total")
+        _curve(top, t, -series["external_work"], columns, label="− external work", color="C4")
+    _curve(top, t, total, columns, color="k", label="total")
     running = np.cumsum(total) / np.arange(1, len(total) + 1)
-    bottom.plot(t, total, color="k", label="total")
-    bottom.plot(t, running, color="k", linestyle="--", label="running mean of total")
-    for tr in (scene.tractions if scene is not None else ()):
-        for when, what in ((tr.start, "traction on"), (tr.stop, "traction released")):
+    _curve(bottom, t, total, columns, color="0.35", label="total")
+    env = envelope(t, running, columns)
+    tr, run = (t, running) if env is None else (env[0], env[3])
+    bottom.plot(tr, run, color="C3", linewidth=1.6, zorder=5, label="running mean of total")
+    change, span = drift(t, total)
+    scale = float(np.max(series["kinetic"] + series["elastic"])) or 1.0
+    bottom.annotate(f"drift of the total: {change:+.3g} J over {span:.4g} s "
+                    f"({change / scale:+.2%} of max kinetic + elastic)",
+                    (0.01, 0.97), xycoords="axes fraction", va="top", fontsize=8,
+                    bbox={"boxstyle": "round", "facecolor": "white", "alpha": 0.8,
+                          "linewidth": 0.5})
+    for tr_ in (scene.tractions if scene is not None else ()):
+        for when, what in ((tr_.start, "traction on"), (tr_.stop, "traction released")):
             if 0.0 < when <= t[-1] and math.isfinite(when):
                 for ax in (top, bottom):
                     ax.axvline(when, color="0.4", linestyle=":", linewidth=1.2)
@@ -77,7 +134,7 @@ def energy_figure(series: dict[str, np.ndarray], scene=None):
     top.legend(loc="best", fontsize=8)
     bottom.set_ylabel("total [J]")
     bottom.set_xlabel("time [s]")
-    bottom.legend(loc="best", fontsize=8)
+    bottom.legend(loc="lower right", fontsize=8)
     for ax in (top, bottom):
         ax.grid(True, alpha=0.3)
     return fig
