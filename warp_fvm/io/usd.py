@@ -169,6 +169,7 @@ class UsdWriter:
 
         self._Vt = Vt
         self.stage, self.mesh, self.layout, self.color_field = stage, mesh, layout, color_field
+        self._p, self._v = layout.buffer(), layout.buffer(z=False)
         self.folder = clips.clip_folder(self.path)
         self.prim_path = str(mesh.GetPath())
         T = Sdf.ValueTypeNames
@@ -200,17 +201,16 @@ class UsdWriter:
         Vt, lay = self._Vt, self.layout
         if self._open is not None and self._open.count >= (self.chunk_frames or 1):
             self._close_open()
-        p = lay.points(positions).astype(np.float32)
-        energy = np.asarray(energy_density)[lay.face_triangle].astype(np.float32)
+        p = lay.fill(self._p, positions)  # reused buffers: Vt copies them
+        energy = lay.per_face(energy_density)
         values = {"points": Vt.Vec3fArray.FromNumpy(p),
-                  "extent": Vt.Vec3fArray.FromNumpy(np.stack([p.min(axis=0), p.max(axis=0)])),
-                  "velocities": Vt.Vec3fArray.FromNumpy(
-                      lay.vectors(velocities).astype(np.float32)),
+                  "extent": Vt.Vec3fArray.FromNumpy(lay.extent(p)),
+                  "velocities": Vt.Vec3fArray.FromNumpy(lay.fill(self._v, velocities)),
                   "primvars:elasticEnergyDensity": Vt.FloatArray.FromNumpy(energy),
                   TIME_ATTR: float(time), STEP_ATTR: int(step)}
         per_face = energy
         if self.color_field not in (None, "energy"):
-            per_face = np.asarray(color_values)[lay.face_triangle].astype(np.float32)
+            per_face = lay.per_face(color_values)
             values[f"primvars:{COLOR_PRIMVARS[self.color_field]}"] = \
                 Vt.FloatArray.FromNumpy(per_face)
         if self.chunk_frames is None:

@@ -66,3 +66,34 @@ class Layout:
         """Per-point vectors [n or 2n, 3] (z = 0) of per-vertex v [n, 2]."""
         lifted = np.column_stack([v, np.zeros(len(v))])
         return lifted if self.thickness <= 0.0 else np.concatenate([lifted, lifted])
+
+    def per_face(self, values: np.ndarray) -> np.ndarray:
+        """Per-face float32 values [faces] of per-triangle ``values`` [T]."""
+        values = np.asarray(values)
+        return (values if self.thickness <= 0.0 else values[self.face_triangle]).astype(
+            np.float32)
+
+    def buffer(self, z: bool = True) -> np.ndarray:
+        """A float32 [n or 2n, 3] buffer for ``fill``: z of the points (``z``), else 0."""
+        n = self.vertex_count
+        out = np.zeros((n if self.thickness <= 0.0 else 2 * n, 3), dtype=np.float32)
+        if z and self.thickness > 0.0:
+            out[:n, 2], out[n:, 2] = -0.5 * self.thickness, 0.5 * self.thickness
+        return out
+
+    def fill(self, out: np.ndarray, xy: np.ndarray) -> np.ndarray:
+        """Write per-vertex xy [n, 2] into a ``buffer`` (both layers of a slab), float32; the
+        same values as ``points``/``vectors`` cast to float32."""
+        n = self.vertex_count
+        out[:n, :2] = xy
+        if len(out) > n:
+            out[n:, :2] = out[:n, :2]
+        return out
+
+    def extent(self, points: np.ndarray) -> np.ndarray:
+        """[[min x, min y, min z], [max ...]] of a filled point ``buffer``, float32 [2, 3]
+        (column by column: faster than a reduction over rows)."""
+        n = self.vertex_count
+        return np.array([[points[:n, 0].min(), points[:n, 1].min(), points[:, 2].min()],
+                         [points[:n, 0].max(), points[:n, 1].max(), points[:, 2].max()]],
+                        dtype=np.float32)

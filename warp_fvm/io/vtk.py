@@ -14,14 +14,23 @@ connectivity, offsets, types) are built once per series and reused. ``compress="
 compresses each array in 32 KiB blocks (``vtkZLibDataCompressor``, level 1): files about
 2–3× smaller, written several times slower.
 
+The files are written by one background thread (``background=True``, the default) while the
+simulation steps: the arrays of a frame are copied and queued (at most ``QUEUE_FRAMES`` frames
+wait, so memory stays bounded), and the thread builds and writes the file, so that its I/O (and
+the compression) overlaps the next steps on a second core. A write error is raised by the next
+``add_frame``, ``save`` or ``close``.
+
 The ``.pvd`` collection lists every frame with its time [s] (``timestep``); open it in ParaView to
 play the run. Frame files are written beside and renamed into place; the index is rewritten by
-``save()`` (which the runner calls every few seconds and at the end), so it lists only whole files.
+``save()`` (which the runner calls every few seconds and at the end) once the queued files are
+written, so it lists only whole files.
 """
 
 from __future__ import annotations
 
 import os
+import queue
+import threading
 import xml.etree.ElementTree as ET
 import zlib
 from pathlib import Path
@@ -29,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 FRAME_DIR = "vtk"
+QUEUE_FRAMES = 4  # frames waiting for the background writer at most
 COMPRESSION = ("none", "zlib")
 BLOCK = 1 << 15  # uncompressed bytes per zlib block, as VTK writes them
 _VTK_TRIANGLE = 5
@@ -55,16 +65,60 @@ def _block(a: np.ndarray, compress: str) -> bytes | list:
     return [header.tobytes(), *parts]
 
 
+class _Background:
+    """One worker thread running queued jobs in order; the first error is kept and raised by
+    ``check`` (and so by ``submit``, ``wait`` and ``close``)."""
+
+    def __init__(self, depth: int):
+        self.jobs: queue.Queue = queue.Queue(depth)
+        self.error: BaseException | None = None
+        self.thread = threading.Thread(target=self._run, name="warp_fvm-vtk", daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        while True:
+            job = self.jobs.get()
+            try:
+                if job is None:
+                    return
+                if self.error is None:
+                    job()
+            except BaseException as exc:  # noqa: BLE001 (handed to the main thread)
+                self.error = exc
+            finally:
+                self.jobs.task_done()
+
+    def check(self) -> None:
+        if self.error is not None:
+            error, self.error = self.error, None
+            raise error
+
+    def submit(self, job) -> None:
+        self.check()
+        self.jobs.put(job)
+
+    def wait(self) -> None:
+        self.jobs.join()
+        self.check()
+
+    def close(self) -> None:
+        if self.thread.is_alive():
+            self.jobs.put(None)
+            self.thread.join()
+        self.check()
+
+
 class VtkWriter:
     """Write the frames of one run; ``keep_until`` [s] continues an earlier series (resume),
     keeping its frames up to that time and deleting the later ones.
 
     rest: material positions X [n, 2] m; triangles [T, 3] (counter-clockwise); compress:
-    ``none`` (raw binary) or ``zlib``.
+    ``none`` (raw binary) or ``zlib``; background: write the files on a worker thread.
     """
 
     def __init__(self, out_dir: str | Path, name: str, rest: np.ndarray, triangles: np.ndarray,
-                 keep_until: float | None = None, compress: str = "none"):
+                 keep_until: float | None = None, compress: str = "none",
+                 background: bool = True):
         if compress not in COMPRESSION:
             raise ValueError(f"compress must be one of {COMPRESSION}, not {compress!r}")
         self.out_dir, self.compress = Path(out_dir), compress
@@ -79,6 +133,7 @@ class VtkWriter:
         self._header = None  # the XML before the appended data (fixed sizes: built once)
         self.entries: list[tuple[float, str]] = []  # (time [s], file relative to out_dir)
         self._saved = -1
+        self._worker = _Background(QUEUE_FRAMES) if background else None
         if keep_until is not None and self.path.exists():
             for time, file in read_pvd(self.path):
                 if time <= keep_until * (1 + 1e-12):
@@ -121,19 +176,27 @@ class VtkWriter:
     def add_frame(self, time: float, positions: np.ndarray, velocities: np.ndarray,
                   energy_density: np.ndarray, cauchy: np.ndarray, von_mises: np.ndarray,
                   det_f: np.ndarray) -> Path:
-        """Write the next frame file: positions, velocities [n, 2]; energy_density, von_mises,
-        det_f [T]; cauchy [T, 3, 3]. Returns its path."""
-        f64 = lambda a: np.asarray(a, dtype="<f8")  # noqa: E731
-        data = [_lift(f64(positions) - self.rest), _lift(f64(velocities)), f64(energy_density),
-                f64(cauchy).reshape(-1, 9), f64(von_mises), f64(det_f)]
+        """Queue (or write) the next frame file: positions, velocities [n, 2]; energy_density,
+        von_mises, det_f [T]; cauchy [T, 3, 3]. Returns its path."""
+        copy = lambda a: np.array(a, dtype="<f8")  # noqa: E731  (owned by the queued job)
+        data = [_lift(copy(positions) - self.rest), _lift(copy(velocities)), copy(energy_density),
+                copy(cauchy).reshape(-1, 9), copy(von_mises), copy(det_f)]
+        file = f"{FRAME_DIR}/frame_{len(self.entries):04d}.vtu"
+        target = self.out_dir / file
+        if self._worker is None:
+            self._write(target, data)
+        else:
+            self._worker.submit(lambda: self._write(target, data))
+        self.entries.append((float(time), file))
+        return target
+
+    def _write(self, target: Path, data: list) -> None:
         blocks = [_block(a, self.compress) for a in data] + self._geometry
         header = self._header if self.compress == "none" else None
         if header is None:
             header = self._xml(blocks)
             if self.compress == "none":
                 self._header = header
-        file = f"{FRAME_DIR}/frame_{len(self.entries):04d}.vtu"
-        target = self.out_dir / file
         tmp = target.with_name(f".{target.name}.partial")
         with open(tmp, "wb") as out:
             out.write(header)
@@ -142,12 +205,12 @@ class VtkWriter:
                     out.write(part)
             out.write(b"\n</AppendedData>\n</VTKFile>\n")
         os.replace(tmp, target)
-        self.entries.append((float(time), file))
-        return target
 
     def save(self) -> None:
         """(Re)write the ``.pvd`` index of the frames written so far, atomically (only when
-        frames were added since the last save)."""
+        frames were added since the last save), after the queued files are written."""
+        if self._worker is not None:
+            self._worker.wait()
         if self._saved == len(self.entries):
             return
         root = ET.Element("VTKFile", type="Collection", version="0.1", byte_order="LittleEndian")
@@ -162,7 +225,11 @@ class VtkWriter:
         self._saved = len(self.entries)
 
     def close(self) -> None:
-        self.save()
+        try:
+            self.save()
+        finally:
+            if self._worker is not None:
+                self._worker.close()
 
 
 def read_pvd(path: str | Path) -> list[tuple[float, str]]:
