@@ -83,13 +83,13 @@ def moving_mean(y: np.ndarray, window: int) -> np.ndarray:
 
 def _curve(ax, t, y, columns, **style):
     """``y`` as a line; for long series its min/max band per pixel column, with its moving
-    mean over 1/64 of the run on top (``style`` has ``color``)."""
+    mean over 1/32 of the run on top (``style`` has ``color``)."""
     env = envelope(t, y, columns)
     if env is None:
         return ax.plot(t, y, **style)
     tc, lo, hi, _ = env
     ax.fill_between(tc, lo, hi, color=style["color"], alpha=0.25, linewidth=0, zorder=1)
-    smooth = envelope(t, moving_mean(y, len(y) // 64), columns)[3]
+    smooth = envelope(t, moving_mean(y, len(y) // 32), columns)[3]
     return ax.plot(tc, smooth, linewidth=1.0, zorder=2, **style)
 
 
@@ -97,7 +97,7 @@ def energy_figure(series: dict[str, np.ndarray], scene=None):
     """The energy figure of a series (``read_series``); ``scene`` adds traction marks and title.
 
     Series longer than twice the plot's width in pixels are drawn as min/max bands per pixel
-    column with their moving means (over 1/64 of the run) on top, so that 10⁵ frames stay
+    column with their moving means (over 1/32 of the run) on top, so that 10⁵ frames stay
     readable; the running mean of the total is drawn over its band, and the drift of the total
     is written in the lower panel (``drift``)."""
     fig = _figure((8.0, 6.0))
@@ -118,7 +118,7 @@ def energy_figure(series: dict[str, np.ndarray], scene=None):
     change, span = drift(t, total)
     scale = float(np.max(series["kinetic"] + series["elastic"])) or 1.0
     bottom.annotate(f"drift of the total: {change:+.3g} J over {span:.4g} s "
-                    f"({change / scale:+.2%} of max kinetic + elastic)",
+                    f"({100 * change / scale:+.2g} % of max kinetic + elastic)",
                     (0.01, 0.97), xycoords="axes fraction", va="top", fontsize=8,
                     bbox={"boxstyle": "round", "facecolor": "white", "alpha": 0.8,
                           "linewidth": 0.5})

@@ -119,7 +119,8 @@ def read_chunk(folder: Path, index: int, start: int):
         raise OSError(f"cannot open {folder / chunk_name(index)}")
     data = dict(layer.customLayerData)
     chunk = Chunk(index, start, int(data.get("frameCount", 0)), None, True,
-                  field_range=_pair(data.get(RANGE_KEY)), color_range=_pair(data.get(COLOR_RANGE_KEY)))
+                  field_range=_pair(data.get(RANGE_KEY)),
+                  color_range=_pair(data.get(COLOR_RANGE_KEY)))
     return chunk, layer
 
 

@@ -175,10 +175,12 @@ class VtkWriter:
 
     def add_frame(self, time: float, positions: np.ndarray, velocities: np.ndarray,
                   energy_density: np.ndarray, cauchy: np.ndarray, von_mises: np.ndarray,
-                  det_f: np.ndarray) -> Path:
+                  det_f: np.ndarray, *, owned: bool = False) -> Path:
         """Queue (or write) the next frame file: positions, velocities [n, 2]; energy_density,
-        von_mises, det_f [T]; cauchy [T, 3, 3]. Returns its path."""
-        copy = lambda a: np.array(a, dtype="<f8")  # noqa: E731  (owned by the queued job)
+        von_mises, det_f [T]; cauchy [T, 3, 3]. Returns its path. The arrays are copied for the
+        background writer unless ``owned`` (the caller never changes them afterwards)."""
+        copy = ((lambda a: np.asarray(a, dtype="<f8")) if owned  # noqa: E731
+                else (lambda a: np.array(a, dtype="<f8")))
         data = [_lift(copy(positions) - self.rest), _lift(copy(velocities)), copy(energy_density),
                 copy(cauchy).reshape(-1, 9), copy(von_mises), copy(det_f)]
         file = f"{FRAME_DIR}/frame_{len(self.entries):04d}.vtu"

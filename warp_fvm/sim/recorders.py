@@ -135,7 +135,7 @@ class VtkRecorder(_MeshRecorder):
         x, v, energy = data
         f = sim.fields(self.variant)
         self.writer.add_frame(frames[self.variant].time, x, v, energy, f.cauchy, f.von_mises,
-                              f.det_f)
+                              f.det_f, owned=True)  # fresh host arrays at every frame
 
     def flush(self) -> None:
         self.writer.save()

@@ -3,7 +3,8 @@
 Nothing is lost: each CSV row is flushed as it is made, the USD stage's open chunk (its value
 clips, ``io/usd_clips.py``) and the VTU index are saved every ``flush_seconds`` and at the end,
 and the final files are renamed into place. A failure, an interruption or ``should_stop()``
-ends the loop between two frames, with every completed frame written. With ``checkpoint_every = N`` the state is saved every N frames (and on interruption);
+ends the loop between two frames, with every completed frame written. With
+``checkpoint_every = N`` the state is saved every N frames (and on interruption);
 ``resume_run(DIR)`` continues from the last checkpoint.
 
 Options come in three groups: ``OutputOptions`` (what is written), ``ExecutionOptions`` (how the
