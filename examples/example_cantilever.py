@@ -71,7 +71,8 @@ class Example:
         x = self.state_0.x.numpy()
         v = self.state_0.v.numpy()
         psi = wf.eval_fields(self.model, self.state_0).energy
-        self.usd.add_frame(self.frame * self.frame_steps * self.dt, x, v, psi)
+        step = self.frame * self.frame_steps
+        self.usd.add_frame(self.frame, step * self.dt, step, x, v, psi)
 
     def tip_displacement(self) -> np.ndarray:
         """Mean displacement of the tip vertices [m]."""

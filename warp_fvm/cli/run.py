@@ -10,11 +10,13 @@ from .console import EXIT_OK, Progress, StopFlag, report, select_device
 
 RUN_DESCRIPTION = """\
 Simulate a scene and print a summary. Writes into DIR (default out/<name>):
-  <name>.usd     animated USD stage (unless --no-usd)
-  series.csv     per frame: energies [J], min det F, probe displacement [m]
+  <name>.usd     animated USD stage (unless --no-usd), frame k at time code k,
+                 real speed; its frames are value clips in <name>_clips/
+  series.csv     per frame: energies [J], min det F, probe displacements [m]
   energy.png     energies against time (unless --no-plot; needs matplotlib)
   run.json       scene and options, for 'warp-fvm resume' and 'warp-fvm render'
-  vtk/, <name>.pvd  ParaView time series (with --vtk)"""
+  vtk/, <name>.pvd  ParaView time series (with --vtk)
+Progress goes to stderr: a redrawn line on a terminal, else a line every 10 s."""
 
 
 SWEEP_DESCRIPTION = """\
@@ -60,9 +62,17 @@ def add_parsers(sub) -> None:
     run.add_argument("--usd-color", default="none", metavar="FIELD",
                      help="add a per-face displayColor to the stage from energy, von_mises or "
                           "det_f (viridis over the field's range across the run; default: none)")
+    run.add_argument("--usd-fps", type=float, default=None, metavar="F",
+                     help="output frames per simulated second (24, 30, 60, ...): sets the output "
+                          "stride to the whole number of steps nearest 1 / (F dt) in place of "
+                          "time.output_every, and warns when dt cannot give F exactly (the stage "
+                          "always plays at real speed); scene key time.usd_fps")
     run.add_argument("--vtk", action="store_true",
                      help="also write a ParaView time series: DIR/vtk/frame_NNNN.vtu and "
                           "DIR/<name>.pvd (displacement, velocity, energy density, stress)")
+    run.add_argument("--vtk-compress", choices=("none", "zlib"), default="none",
+                     help="VTU arrays as raw binary (none, the default: fastest) or zlib "
+                          "compressed (smaller files, several times slower to write)")
     run.add_argument("--no-plot", action="store_true",
                      help="do not draw DIR/energy.png (drawn only when matplotlib is installed)")
     run.add_argument("--checkpoint-every", type=int, default=None, metavar="N",
@@ -102,8 +112,9 @@ def add_parsers(sub) -> None:
     resume.add_argument("dir", type=Path, metavar="DIR", help="the run's output folder")
     add_device_flags(resume)
     sub.add_parser("scenes", help="list the built-in scenes",
-                   description="List the scenes shipped with warp-fvm (name and file); "
-                               "'warp-fvm run NAME' runs one.")
+                   description="List the scenes shipped with warp-fvm, each with the first "
+                               "sentence of its file's leading comment; 'warp-fvm run NAME' "
+                               "runs one.")
 
 
 def cmd_run(args) -> int:
@@ -119,7 +130,10 @@ def cmd_run(args) -> int:
     if args.usd_color not in ("none", *FIELDS):
         raise SceneError(f"unknown field (choose none, {', '.join(FIELDS)})", "--usd-color",
                          None, args.usd_color)
-    scene = load_scene(args.scene, args.overrides)
+    if args.usd_fps is not None and not (0.0 < args.usd_fps < float("inf")):
+        raise SceneError("must be a finite number > 0 [frames per simulated second]",
+                         "--usd-fps", None, args.usd_fps)
+    scene = load_scene(args.scene, args.overrides, usd_fps=args.usd_fps)
     if args.assembly == "gather" and scene.integrator.method != "symplectic_euler":
         raise SceneError(f"is implemented for symplectic_euler only, not "
                          f"{scene.integrator.method}", "--assembly", None, "gather")
@@ -133,7 +147,7 @@ def cmd_run(args) -> int:
     progress = None if args.quiet else Progress()
     outputs = OutputOptions(usd=not args.no_usd, vtk=args.vtk, usd_thickness=args.usd_thickness,
                             usd_color=None if args.usd_color == "none" else args.usd_color,
-                            plot=not args.no_plot)
+                            plot=not args.no_plot, vtk_compress=args.vtk_compress)
     execution = ExecutionOptions(use_graph=False if args.no_graph else None,
                                  deterministic=args.deterministic, assembly=args.assembly,
                                  stepping=args.stepping)
@@ -198,8 +212,11 @@ def cmd_resume(args) -> int:
 
 
 def cmd_scenes(_args) -> int:
-    from ..io.scene import BUILTIN_DIR, builtin_scenes
+    from ..io.scene import BUILTIN_DIR, builtin_scenes, scene_description
 
-    for name in builtin_scenes():
-        print(f"{name:28s} {BUILTIN_DIR / (name + '.toml')}")
+    names = builtin_scenes()
+    width = max(map(len, names)) + 2
+    for name in names:
+        print(f"{name:{width}s}{scene_description(BUILTIN_DIR / (name + '.toml'))}")
+    print(f"(files in {BUILTIN_DIR}; 'warp-fvm run NAME' runs one)")
     return EXIT_OK

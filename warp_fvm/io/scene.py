@@ -38,6 +38,7 @@ class Time:
     output_every: int  # steps per output frame
     until_static: bool = False  # stop once at rest (dynamic relaxation); duration is the limit
     static_tolerance: float = 1e-5  # relative residual force and kinetic energy at rest
+    usd_fps: float | None = None  # asked output frames per simulated second (sets output_every)
 
     @property
     def steps(self) -> int:
@@ -45,6 +46,19 @@ class Time:
         if self.dt is None:
             raise ValueError("time.dt = 'auto' is not resolved yet (scene_build.resolve)")
         return max(1, int(round(self.duration / self.dt)))
+
+    @property
+    def frames_per_second(self) -> float:
+        """Output frames per simulated second, 1 / (dt × output_every): the stage's rate."""
+        if self.dt is None:
+            raise ValueError("time.dt = 'auto' is not resolved yet (scene_build.resolve)")
+        return 1.0 / (self.dt * self.output_every)
+
+
+def stride_for_fps(dt: float, fps: float) -> int:
+    """output_every giving the frame rate nearest ``fps`` [1/s] with step ``dt`` [s]: the
+    nearest whole number of steps per frame, at least 1."""
+    return max(1, int(round(1.0 / (fps * dt))))
 
 
 LINEAR_SOLVERS = ("cg", "gmres")
@@ -83,13 +97,20 @@ class Scene:
     tractions: tuple[Traction, ...]
     stretch: tuple[float, float]  # initial x = origin + stretch (X − origin)
     velocity: tuple[float, float]  # initial velocity [m/s]
-    probe: tuple[float, float]  # material point whose nearest vertex is tracked [m]
+    probe: tuple[float, float]  # the first probe's material point [m] (columns probe_ux/uy)
     damping: float = 0.0  # mass-proportional damping c [1/s]; 0: off
     integrator: Integrator = Integrator()
     dt_auto: bool = False  # time.dt was "auto" (resolved from the critical step)
     scheme: str = "triangle"  # [scheme] strain: "triangle" (the seed's) or "edge" (smoothed)
     damping_auto: bool = False  # until_static without [damping]: c = 2 ω_1 (scene_build.py)
     raw: dict = field(repr=False, compare=False, default_factory=dict)
+    probes: tuple[tuple[str, tuple[float, float]], ...] = ()  # every probe: (columns, point)
+
+    @property
+    def probe_points(self) -> list[tuple[str, tuple[float, float]]]:
+        """(column prefix, material point [m]) of each probe: the first is ``probe``
+        (probe_ux, probe_uy), the others ``probe_<name>``."""
+        return list(self.probes) or [("probe", self.probe)]
 
 
 def _read_mesh(t: Table) -> tuple[meshlib.TriMesh, tuple[float, float]]:
@@ -190,14 +211,20 @@ def parse_scene(data: dict, source: str = "<scene>", default_name: str = "scene"
             raise t.error("dt", f"'auto' picks an explicit step; give a number for "
                           f"{integrator.method}", "auto")
         t.data = dict(t.data, dt=1.0)  # placeholder: resolved with the model (scene_build.py)
+    if "usd_fps" in t.data and "output_every" in t.data:
+        raise t.error("usd_fps", "sets output_every: give one of time.usd_fps and "
+                      "time.output_every", t.data["usd_fps"])
+    usd_fps = t.number("usd_fps", gt=0) if "usd_fps" in t.data else None
     time = Time(t.number("dt", gt=0), t.number("duration", gt=0),
                 t.integer("output_every", 10, ge=1), t.boolean("until_static", False),
-                t.number("static_tolerance", 1e-5, gt=0, lt=1))
+                t.number("static_tolerance", 1e-5, gt=0, lt=1), usd_fps)
     t.finish()
     if dt_auto:
         time = replace(time, dt=None)
     else:
         check_steps(time, source)
+        if usd_fps is not None:
+            time = replace(time, output_every=stride_for_fps(time.dt, usd_fps))
 
     sc = root.table("scheme") or Table({}, "scheme", source)
     scheme = sc.choice("strain", SCHEMES, "triangle")
@@ -240,16 +267,44 @@ def parse_scene(data: dict, source: str = "<scene>", default_name: str = "scene"
     origin = init.numbers("origin", 2, list(origin))
     init.finish()
 
-    lo, hi = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
-    probe = (float(hi[0]), float(0.5 * (lo[1] + hi[1])))  # default: middle of the far end
-    p = root.table("probe")
-    if p is not None:
-        probe = p.numbers("point", 2)
-        p.finish()
+    probes = _probes(root, mesh)
     root.finish()
     return Scene(name, source, precision, mesh, origin, material, time, gravity, tuple(fixed),
-                 tuple(tractions), stretch, velocity, probe, damping, integrator, dt_auto,
-                 scheme=scheme, damping_auto=damping_auto, raw=raw)
+                 tuple(tractions), stretch, velocity, probes[0][1], damping, integrator, dt_auto,
+                 scheme=scheme, damping_auto=damping_auto, raw=raw, probes=tuple(probes))
+
+
+
+def _probes(root: Table, mesh: meshlib.TriMesh) -> list[tuple[str, tuple[float, float]]]:
+    """``[probe]`` or ``[[probe]]``: (column prefix, point) of each; the first is ``probe``,
+    the others ``probe_<name>`` (name default: the index). A point outside the body is an
+    error; without any, the middle of the mesh's right end (snapped onto the body)."""
+    from ..core.probes import probe_at
+
+    single = isinstance(root.data.get("probe"), dict)  # [probe]: keys named probe.point
+    tables = [root.table("probe")] if single else root.tables("probe")
+    if not tables:
+        lo, hi = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
+        probe = probe_at(mesh, (float(hi[0]), float(0.5 * (lo[1] + hi[1]))))
+        X = mesh.vertices[list(probe.vertices)]
+        point = np.asarray(probe.weights) @ X
+        return [("probe", (float(point[0]), float(point[1])))]
+    out, names = [], set()
+    for i, p in enumerate(tables):
+        point = p.numbers("point", 2)
+        name = p.string("name", str(i)) if i else None
+        p.finish()
+        if name is not None:
+            if not re.fullmatch(r"[A-Za-z0-9_]+", name) or name in names:
+                raise p.error("name", "must be letters, digits or '_', unique among the probes",
+                              name)
+            names.add(name)
+        try:
+            probe_at(mesh, point, outside="error")
+        except ValueError as exc:
+            raise p.error("point", str(exc), list(point)) from None
+        out.append(("probe" if i == 0 else f"probe_{name}", point))
+    return out
 
 
 def check_steps(time: Time, source: str) -> None:
@@ -275,8 +330,22 @@ def builtin_scenes() -> list[str]:
     return sorted(p.stem for p in BUILTIN_DIR.glob("*.toml"))
 
 
-def load_scene(path: str | Path, overrides=()) -> Scene:
-    """Read, override (``KEY=VALUE`` strings) and validate a scene file."""
+def scene_description(path: str | Path) -> str:
+    """The first sentence of a scene file's leading comment (its ``#`` lines before any key),
+    on one line; "" without one."""
+    words = []
+    for line in Path(path).read_text(encoding="utf-8").splitlines():
+        if not line.startswith("#"):
+            break
+        words += line.lstrip("#").split()
+    text = " ".join(words)
+    end = re.search(r"[.!?](?=\s+[A-Z]|$)", text)  # not "Fig. 13"
+    return text[: end.start() + 1] if end else text
+
+
+def load_scene(path: str | Path, overrides=(), *, usd_fps: float | None = None) -> Scene:
+    """Read, override (``KEY=VALUE`` strings) and validate a scene file. ``usd_fps`` [1/s]
+    (``--usd-fps``) sets ``time.usd_fps`` in place of the file's ``time.output_every``."""
     path = resolve_scene_path(path)
     source = str(path)
     try:
@@ -292,6 +361,11 @@ def load_scene(path: str | Path, overrides=()) -> Scene:
         raise SceneError(f"invalid TOML: {exc}", source) from None
     for assignment in overrides:
         apply_override(data, assignment)
+    if usd_fps is not None:
+        time = data.get("time")
+        if isinstance(time, dict):
+            time.pop("output_every", None)
+            time["usd_fps"] = usd_fps
     return parse_scene(data, source, default_name=path.stem)
 
 

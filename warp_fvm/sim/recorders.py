@@ -9,12 +9,18 @@ serves one variant (``variant``) of a stacked simulation.
 
 from __future__ import annotations
 
+import inspect
 from pathlib import Path
 
 import numpy as np
 
 from ..io import checkpoint as ckpt
 from ..io.series import SeriesWriter
+
+
+def frame_index(step: int, output_every: int) -> int:
+    """The output frame of ``step``: step / output_every, the last partial frame rounded up."""
+    return -(-int(step) // int(output_every))
 
 
 class Recorder:
@@ -39,12 +45,14 @@ class Recorder:
 
 
 class SeriesRecorder(Recorder):
-    """``series.csv``: one row per frame of ``variant`` (``io/series.py``)."""
+    """``series.csv``: one row per frame of ``variant`` (``io/series.py``); ``extra``: the
+    columns of further probes."""
 
-    def __init__(self, path: Path, variant: int = 0, resume_step: int | None = None):
+    def __init__(self, path: Path, variant: int = 0, resume_step: int | None = None,
+                 extra: tuple[str, ...] = ()):
         super().__init__()
         self.variant = variant
-        self.writer = SeriesWriter(path, resume_step)
+        self.writer = SeriesWriter(path, resume_step, extra)
         self.files.append(self.writer.path)
 
     def record(self, sim, frames) -> None:
@@ -70,19 +78,23 @@ class _MeshRecorder(Recorder):
 
 
 class UsdRecorder(_MeshRecorder):
-    """The animated USD stage (``io/usd.py``); ``resume_time`` [s] continues an existing one."""
+    """The animated USD stage (``io/usd.py``): output frame k = ceil(step / output_every) at
+    time code k; ``fps`` [frames per simulated second]; ``resume_frame`` continues an existing
+    stage after that frame."""
 
-    def __init__(self, path: Path, name: str, triangles: np.ndarray, fps: float, *,
-                 thickness: float = 0.0, color: str | None = None, variant: int = 0,
-                 resume_time: float | None = None):
+    def __init__(self, path: Path, name: str, triangles: np.ndarray, fps: float,
+                 output_every: int, *, thickness: float = 0.0, color: str | None = None,
+                 variant: int = 0, resume_frame: int | None = None,
+                 chunk_frames: int | None = None):
         from ..io.usd import UsdWriter
 
         super().__init__(variant)
-        self.color = color
-        if resume_time is not None and path.exists():
-            self.writer = UsdWriter.reopen(path, resume_time)
+        self.color, self.output_every = color, int(output_every)
+        if resume_frame is not None and path.exists():
+            self.writer = UsdWriter.reopen(path, resume_frame)
         else:
-            self.writer = UsdWriter(path, name, triangles, fps, thickness, color)
+            self.writer = UsdWriter(path, name, triangles, fps, thickness, color,
+                                    chunk_frames=chunk_frames)
         self.files.append(path)
 
     def record(self, sim, frames) -> None:
@@ -93,7 +105,9 @@ class UsdRecorder(_MeshRecorder):
         extra = None
         if self.color not in (None, "energy"):
             extra = sim.fields(self.variant)[self.color]
-        self.writer.add_frame(frames[self.variant].time, x, v, energy, extra)
+        frame = frames[self.variant]
+        self.writer.add_frame(frame_index(frame.step, self.output_every), frame.time,
+                              frame.step, x, v, energy, extra)
 
     def flush(self) -> None:
         self.writer.save()
@@ -103,14 +117,15 @@ class UsdRecorder(_MeshRecorder):
 
 
 class VtkRecorder(_MeshRecorder):
-    """The ParaView series (``io/vtk.py``); ``resume_time`` [s] continues an existing one."""
+    """The ParaView series (``io/vtk.py``, ``compress``: none or zlib); ``resume_time`` [s]
+    continues an existing one."""
 
     def __init__(self, out_dir: Path, name: str, rest: np.ndarray, triangles: np.ndarray, *,
-                 variant: int = 0, resume_time: float | None = None):
+                 variant: int = 0, resume_time: float | None = None, compress: str = "none"):
         from ..io.vtk import VtkWriter
 
         super().__init__(variant)
-        self.writer = VtkWriter(out_dir, name, rest, triangles, resume_time)
+        self.writer = VtkWriter(out_dir, name, rest, triangles, resume_time, compress)
         self.files.append(self.writer.path)
 
     def record(self, sim, frames) -> None:
@@ -120,7 +135,7 @@ class VtkRecorder(_MeshRecorder):
         x, v, energy = data
         f = sim.fields(self.variant)
         self.writer.add_frame(frames[self.variant].time, x, v, energy, f.cauchy, f.von_mises,
-                              f.det_f)
+                              f.det_f, owned=True)  # fresh host arrays at every frame
 
     def flush(self) -> None:
         self.writer.save()
@@ -148,14 +163,25 @@ class CheckpointRecorder(Recorder):
 
 
 class CallbackRecorder(Recorder):
-    """Calls ``on_frame(step, total)`` at each frame (progress displays)."""
+    """Calls ``on_frame(step, total)`` at each frame (progress displays), or ``on_frame(step,
+    total, time)`` with the simulated time [s] when it takes three arguments."""
 
     def __init__(self, on_frame, total: int):
         super().__init__()
         self.on_frame, self.total = on_frame, total
+        try:
+            params = inspect.signature(on_frame).parameters.values()
+        except (TypeError, ValueError):
+            params = ()
+        self.with_time = sum(p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)
+                             for p in params) >= 3 or any(p.kind == p.VAR_POSITIONAL
+                                                          for p in params)
 
     def record(self, sim, frames) -> None:
-        self.on_frame(sim.step_count, self.total)
+        if self.with_time:
+            self.on_frame(sim.step_count, self.total, sim.time)
+        else:
+            self.on_frame(sim.step_count, self.total)
 
 
 class EnergyPlotRecorder(Recorder):

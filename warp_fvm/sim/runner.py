@@ -1,9 +1,10 @@
 """Run a scene to completion into a run folder: ``<name>.usd``, ``series.csv``, ``energy.png``.
 
-Nothing is lost: each CSV row is flushed as it is made, the USD stage is saved every
-``flush_seconds`` and at the end, and both final files are renamed into place. A failure, an
-interruption or ``should_stop()`` ends the loop between two frames, with every completed frame
-written. With ``checkpoint_every = N`` the state is saved every N frames (and on interruption);
+Nothing is lost: each CSV row is flushed as it is made, the USD stage's open chunk (its value
+clips, ``io/usd_clips.py``) and the VTU index are saved every ``flush_seconds`` and at the end,
+and the final files are renamed into place. A failure, an interruption or ``should_stop()``
+ends the loop between two frames, with every completed frame written. With
+``checkpoint_every = N`` the state is saved every N frames (and on interruption);
 ``resume_run(DIR)`` continues from the last checkpoint.
 
 Options come in three groups: ``OutputOptions`` (what is written), ``ExecutionOptions`` (how the
@@ -20,10 +21,11 @@ from typing import Callable
 from ..errors import SimulationFailure
 from ..io import checkpoint as ckpt
 from ..io.scene import Scene, parse_scene
+from ..io.series import probe_columns
 from .advice import scene_warnings
 from .loop import run_loop
 from .recorders import (CallbackRecorder, CheckpointRecorder, EnergyPlotRecorder,
-                        SeriesRecorder, UsdRecorder, VtkRecorder)
+                        SeriesRecorder, UsdRecorder, VtkRecorder, frame_index)
 from .simulation import Simulation
 
 log = logging.getLogger("warp_fvm")
@@ -32,8 +34,10 @@ log = logging.getLogger("warp_fvm")
 @dataclass(frozen=True)
 class OutputOptions:
     """usd: the stage (``usd_thickness`` [m] > 0 extrudes it to a slab, ``usd_color`` a field
-    of ``core.fields.FIELDS`` colours it); vtk: the ParaView series; plot: energy.png (skipped
-    with a warning without matplotlib); flush_seconds: how often the stage is saved."""
+    of ``core.fields.FIELDS`` colours it, ``usd_chunk_frames`` frames per chunk file, default
+    about 4 MB); vtk: the ParaView series (``vtk_compress``: ``none``, raw binary, or
+    ``zlib``); plot: energy.png (skipped with a warning without
+    matplotlib); flush_seconds: how often the open files are saved."""
 
     usd: bool = True
     vtk: bool = False
@@ -41,6 +45,8 @@ class OutputOptions:
     usd_color: str | None = None
     plot: bool = True
     flush_seconds: float = 5.0
+    usd_chunk_frames: int | None = None
+    vtk_compress: str = "none"
 
 
 @dataclass(frozen=True)
@@ -58,9 +64,10 @@ class ExecutionOptions:
 @dataclass(frozen=True)
 class RunControl:
     """max_steps: stop earlier than the scene's duration; checkpoint_every: save the state every
-    N output frames; should_stop(): polled between frames; on_frame(step, total): called at each
-    frame; keep_frames=False keeps only the first and latest frame in ``RunResult.frames`` (the
-    files hold them all), so that memory stays flat in long runs."""
+    N output frames; should_stop(): polled between frames; on_frame(step, total), or
+    on_frame(step, total, time) with the simulated time [s]: called at each frame;
+    keep_frames=False keeps only the first and latest frame in ``RunResult.frames`` (the files
+    hold them all), so that memory stays flat in long runs."""
 
     max_steps: int | None = None
     checkpoint_every: int | None = None
@@ -118,19 +125,22 @@ def scene_recorders(scene: Scene, out_dir: Path, outputs: OutputOptions, *,
     """The file recorders of one scene's run folder: series.csv, the USD stage, the VTU series
     (``resume_step``: continue the existing files up to that step)."""
     out_dir.mkdir(parents=True, exist_ok=True)
+    every = scene.time.output_every
     resume_time = None if resume_step is None else resume_step * scene.time.dt
-    recorders = [SeriesRecorder(out_dir / "series.csv", variant, resume_step)]
+    extra = probe_columns(prefix for prefix, _ in scene.probe_points[1:])
+    recorders = [SeriesRecorder(out_dir / "series.csv", variant, resume_step, extra)]
     if outputs.usd:
-        fps = 1.0 / (scene.time.dt * scene.time.output_every)
         recorders.insert(0, UsdRecorder(out_dir / f"{scene.name}.usd", scene.name,
-                                        scene.mesh.triangles, fps,
-                                        thickness=outputs.usd_thickness or 0.0,
+                                        scene.mesh.triangles, scene.time.frames_per_second,
+                                        every, thickness=outputs.usd_thickness or 0.0,
                                         color=outputs.usd_color, variant=variant,
-                                        resume_time=resume_time))
+                                        chunk_frames=outputs.usd_chunk_frames,
+                                        resume_frame=(None if resume_step is None else
+                                                      frame_index(resume_step, every))))
     if outputs.vtk:
         recorders.append(VtkRecorder(out_dir, scene.name, scene.mesh.vertices,
                                      scene.mesh.triangles, variant=variant,
-                                     resume_time=resume_time))
+                                     resume_time=resume_time, compress=outputs.vtk_compress))
     return recorders
 
 
@@ -186,7 +196,8 @@ def run_scene(scene: Scene, device=None, out_dir: str | Path | None = None, *,
             "max_steps": control.max_steps, "deterministic": execution.deterministic,
             "assembly": execution.assembly, "stepping": execution.stepping, "vtk": outputs.vtk,
             "usd_thickness": outputs.usd_thickness, "usd_color": outputs.usd_color,
-            "plot": outputs.plot})
+            "plot": outputs.plot, "usd_chunk_frames": outputs.usd_chunk_frames,
+            "vtk_compress": outputs.vtk_compress})
     return _run(sim, out_dir, outputs, control)
 
 

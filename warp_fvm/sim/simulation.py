@@ -43,7 +43,8 @@ class Simulation:
         scene = resolve(scene)
         model = build_model(scene, device, deterministic=deterministic)
         self._setup(model, scene_solver(model, scene, assembly, stepping), scene.time.dt,
-                    [probe_at(scene.mesh, scene.probe)], scene.integrator.energy_growth,
+                    [tuple(probe_at(scene.mesh, p) for _, p in scene.probe_points)],
+                    scene.integrator.energy_growth,
                     use_graph)
         self.scene, self.name = scene, scene.name
         self.assembly = assembly
@@ -56,8 +57,9 @@ class Simulation:
         """A simulation of an already built ``model`` and ``solver`` with step ``dt`` [s] and
         ``output_every`` steps per output frame.
 
-        probes: one ``Probe`` per variant (global vertex indices); default the middle of each
-        variant's right end. scene: the scene it came from, if any (kept as ``.scene``)."""
+        probes: per variant a ``Probe`` or a tuple of them (global vertex indices; the first
+        gives probe_ux/uy, the others ``Frame.probes``); default the middle of each variant's
+        right end. scene: the scene it came from, if any (kept as ``.scene``)."""
         self = cls.__new__(cls)
         if probes is None:
             probes = []
@@ -73,7 +75,8 @@ class Simulation:
     def _setup(self, model, solver, dt, probes, energy_growth, use_graph) -> None:
         self.model, self.solver, self.device = model, solver, model.device
         self.dt = float(dt)
-        self.probes = list(probes)
+        self.probe_sets = [tuple(p) if isinstance(p, (tuple, list)) else (p,) for p in probes]
+        self.probes = [ps[0] for ps in self.probe_sets]  # the first probe of each variant
         self.state = model.state()
         self._spare = None if solver.in_place else model.state()
         for s in (self.state, self._spare):
@@ -83,7 +86,8 @@ class Simulation:
         self.control = None  # a ``Control`` applied in every step, when a script sets one
         self.step_count = 0
         self.use_graph = solver.explicit if use_graph is None else (use_graph and solver.explicit)
-        self._reductions = Reductions(model, [v for p in self.probes for v in p.vertices])
+        self._reductions = Reductions(model, [v for ps in self.probe_sets for p in ps
+                                              for v in p.vertices])
         rest = model.state(x=model.rest, v=np.zeros_like(model.rest))
         self.round_off = round_off(model, model.initial_positions,
                                    self._reductions.run(rest, rest.x).elastic)
@@ -205,16 +209,20 @@ class Simulation:
         self._host.pop("psi", None)
         self._host.pop("det", None)
         frames, row = [], 0
-        for i, p in enumerate(self.probes):
-            x = {v: r.probe_x[row + k] for k, v in enumerate(p.vertices)}
-            row += len(p.vertices)
-            u = p.displacement(x, m.rest)
+        for i, probes in enumerate(self.probe_sets):
+            shifts = []
+            for p in probes:  # the probe vertices come back in this order (Reductions)
+                x = {v: r.probe_x[row + k] for k, v in enumerate(p.vertices)}
+                shifts.append(p.displacement(x, m.rest))
+                row += len(p.vertices)
+            u, *more = shifts
             kinetic, elastic, gravity = (float(r.kinetic[i]), float(r.elastic[i]),
                                          float(r.gravity[i]))
             w = float(r.work[i])
             frames.append(Frame(self.step_count, self.time, kinetic, elastic, gravity, w,
                                 kinetic + elastic + gravity - w, float(r.min_det_f[i]),
-                                float(u[0]), float(u[1])))
+                                float(u[0]), float(u[1]),
+                                tuple(float(c) for uk in more for c in uk)))
         return frames
 
     def diagnostics(self) -> Frame:
