@@ -4,7 +4,8 @@ Two effects, per variant:
 
 * **Static noise.** At rest the exact elastic energy is zero; with the rest positions X stored
   in the state precision and F computed in the compute precision, the computed U(X̃) is not.
-  ``rest_energy`` measures it with the model's own kernel (one reduction).
+  ``rest_energy`` measures it with the model's own kernel (one reduction), and is at least the
+  energy of one rounding of F, ½ (λ + 2μ) ε_compute² per unit area.
 * **Heat.** Each step stores x + Δt v in the state precision: a random position kick of variance
   ulp(x)²/12 per coordinate, whose potential energy feeds the stiffest modes. Its expected
   energy per step is
@@ -60,4 +61,11 @@ def round_off(model, positions: np.ndarray, rest_energy: np.ndarray) -> RoundOff
     per_vertex = 0.5 * np.sum(diagonal_stiffness(model) * ulp**2 / 12.0, axis=1)
     per_vertex[model.fixed_mask] = 0.0
     heat = np.bincount(model.vertex_variant, per_vertex, model.variant_count)
-    return RoundOff(np.abs(np.asarray(rest_energy, dtype=np.float64)), heat)
+    # The energy of an F rounded to the compute precision, ½ (λ + 2μ) ε² per unit area: the
+    # measured rest energy can come out exactly zero while stressed states still round.
+    eps = float(np.finfo(model.precision.compute_np).eps)
+    area = np.bincount(model.triangle_variant, model.geometry.triangle_area, model.variant_count)
+    stiffness = np.bincount(model.triangle_variant, (model.lam_e + 2.0 * model.mu_e) *
+                            model.geometry.triangle_area, model.variant_count) / area
+    floor = 0.5 * stiffness * area * eps**2
+    return RoundOff(np.maximum(np.abs(np.asarray(rest_energy, dtype=np.float64)), floor), heat)
