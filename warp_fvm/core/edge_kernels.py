@@ -47,10 +47,10 @@ def make_edge_kernels(precision, material, batched: bool = False,
         return (wp.outer(vec2c(x[q[1]] - xa), B[0]) + wp.outer(vec2c(x[q[2]] - xa), B[1]) +
                 wp.outer(vec2c(x[q[3]] - xa), B[2]))
 
-    @wp.kernel(module="unique", module_options=options)
-    def edge_forces(e: Elements, ed: Edges, x: wp.array(dtype=vec2), f: wp.array(dtype=vec2a)):
-        """f_q += −A_k P(F_k) b_q for q = b, c, d and f_a += A_k P(F_k)(b_b + b_c + b_d)."""
-        j = wp.tid()
+    @wp.func
+    def edge_nodal_forces(e: Elements, ed: Edges, x: wp.array(dtype=vec2), j: int):
+        """The forces of edge j on its vertices a, b, c, d: −A_k P(F_k) b_q for q = b, c, d
+        and A_k P(F_k)(b_b + b_c + b_d) for a."""
         t = ed.triangle[j]
         P = law.pk1(edge_gradient(ed, j, x), k.lame_lam(e, t), k.lame_mu(e, t))
         B = ed.grad[j]
@@ -58,11 +58,18 @@ def make_edge_kernels(precision, material, batched: bool = False,
         fb = -A * (P @ B[0])
         fc = -A * (P @ B[1])
         fd = -A * (P @ B[2])
+        return vec2a(-(fb + fc + fd)), vec2a(fb), vec2a(fc), vec2a(fd)
+
+    @wp.kernel(module="unique", module_options=options)
+    def edge_forces(e: Elements, ed: Edges, x: wp.array(dtype=vec2), f: wp.array(dtype=vec2a)):
+        """f_a, f_b, f_c, f_d += ``edge_nodal_forces``, accumulated atomically."""
+        j = wp.tid()
+        fa, fb, fc, fd = edge_nodal_forces(e, ed, x, j)
         q = ed.vertex[j]
-        wp.atomic_add(f, q[0], vec2a(-(fb + fc + fd)))
-        wp.atomic_add(f, q[1], vec2a(fb))
-        wp.atomic_add(f, q[2], vec2a(fc))
-        wp.atomic_add(f, q[3], vec2a(fd))
+        wp.atomic_add(f, q[0], fa)
+        wp.atomic_add(f, q[1], fb)
+        wp.atomic_add(f, q[2], fc)
+        wp.atomic_add(f, q[3], fd)
 
     @wp.kernel(module="unique", module_options=options)
     def edge_diagnostics(e: Elements, ed: Edges, x: wp.array(dtype=vec2),
@@ -116,5 +123,6 @@ def make_edge_kernels(precision, material, batched: bool = False,
         det[tid] = wp.determinant(k.deformation_gradient(e, e.tri[tid], x, tid))
 
     return SimpleNamespace(Edges=Edges, mat32c=mat32c, edge_gradient=edge_gradient,
+                           edge_nodal_forces=edge_nodal_forces,
                            edge_forces=edge_forces, edge_diagnostics=edge_diagnostics,
                            edge_fields=edge_fields)

@@ -149,18 +149,25 @@ def make_kernels(precision: Precision, material: type[Material], batched: bool =
         D = wp.matrix_from_cols(x[t[1]] - xi, x[t[2]] - xi)
         return mat22c(D) @ e.dm_inv[tid]
 
-    @wp.kernel(module="unique", module_options=options)
-    def elastic_forces(e: Elements, x: wp.array(dtype=vec2), f: wp.array(dtype=vec2a)):
-        """f_j += P g_j, f_k += P g_k, f_i += −(P g_j + P g_k), accumulated atomically."""
-        tid = wp.tid()
-        t = e.tri[tid]
-        P = law.pk1(deformation_gradient(e, t, x, tid), lame_lam(e, tid), lame_mu(e, tid))
+    @wp.func
+    def triangle_forces(e: Elements, x: wp.array(dtype=vec2), tid: int):
+        """(P g_i, P g_j, P g_k) = (−(P g_j + P g_k), P g_j, P g_k) of triangle tid."""
+        P = law.pk1(deformation_gradient(e, e.tri[tid], x, tid), lame_lam(e, tid),
+                    lame_mu(e, tid))
         g = e.corner[tid]
         fj = P @ g[0]
         fk = P @ g[1]
-        wp.atomic_add(f, t[0], vec2a(-(fj + fk)))
-        wp.atomic_add(f, t[1], vec2a(fj))
-        wp.atomic_add(f, t[2], vec2a(fk))
+        return vec2a(-(fj + fk)), vec2a(fj), vec2a(fk)
+
+    @wp.kernel(module="unique", module_options=options)
+    def elastic_forces(e: Elements, x: wp.array(dtype=vec2), f: wp.array(dtype=vec2a)):
+        """f_i, f_j, f_k += ``triangle_forces``, accumulated atomically."""
+        tid = wp.tid()
+        t = e.tri[tid]
+        fi, fj, fk = triangle_forces(e, x, tid)
+        wp.atomic_add(f, t[0], fi)
+        wp.atomic_add(f, t[1], fj)
+        wp.atomic_add(f, t[2], fk)
 
     @wp.func
     def traction_at(loads: Loads, j: int, t: S):
@@ -179,18 +186,24 @@ def make_kernels(precision: Precision, material: type[Material], batched: bool =
         j = wp.tid()
         f_ext[loads.vertex[j]] = traction_at(loads, j, (S(clock[0]) + offset) * dt)
 
-    @wp.kernel(module="unique", module_options=options)
-    def advance_tractions(loads: Loads, nodes: Nodes, weight: S, dt: S,
-                          f_in: wp.array(dtype=vec2), v: wp.array(dtype=vec2),
-                          out: StateArrays):
-        """W += weight Δt f_in · v (per variant, where f_in ≠ 0); then out.f_ext = traction
-        force at the new time t = out.clock Δt."""
-        j = wp.tid()
+    @wp.func
+    def advance_traction(loads: Loads, nodes: Nodes, weight: S, dt: S, j: int,
+                         f_in: wp.array(dtype=vec2), v: wp.array(dtype=vec2), out: StateArrays,
+                         clock: int):
+        """Loaded vertex j: W += weight Δt f_in · v (where f_in ≠ 0), then out.f_ext = the
+        traction force at t = clock Δt."""
         i = loads.vertex[j]
         fe = f_in[i]
         if fe[0] != S(0.0) or fe[1] != S(0.0):
             wp.atomic_add(out.work, node_slot(nodes, i), wp.float64(weight * dt * wp.dot(fe, v[i])))
-        out.f_ext[i] = traction_at(loads, j, S(out.clock[0]) * dt)
+        out.f_ext[i] = traction_at(loads, j, S(clock) * dt)
+
+    @wp.kernel(module="unique", module_options=options)
+    def advance_tractions(loads: Loads, nodes: Nodes, weight: S, dt: S,
+                          f_in: wp.array(dtype=vec2), v: wp.array(dtype=vec2),
+                          out: StateArrays):
+        """``advance_traction`` of every loaded vertex at the new time t = out.clock Δt."""
+        advance_traction(loads, nodes, weight, dt, wp.tid(), f_in, v, out, out.clock[0])
 
     @wp.kernel(module="unique", module_options=options)
     def copy_state(src: StateArrays, dst: StateArrays):
@@ -220,5 +233,6 @@ def make_kernels(precision: Precision, material: type[Material], batched: bool =
         ControlArrays=ControlArrays, lame_lam=lame_lam, lame_mu=lame_mu,
         element_slot=element_slot, node_slot=node_slot,
         deformation_gradient=deformation_gradient, elastic_forces=elastic_forces,
-        traction_at=traction_at, set_tractions=set_tractions,
+        triangle_forces=triangle_forces,
+        traction_at=traction_at, set_tractions=set_tractions, advance_traction=advance_traction,
         advance_tractions=advance_tractions, copy_state=copy_state, begin_step=begin_step)

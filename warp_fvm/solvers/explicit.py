@@ -92,7 +92,6 @@ class RK4(_Explicit):
                 m.set_tractions(state_in, dt, offset, out=fe)
             self._elastic_forces(x, state_in.f)
             wp.launch(self.ek.rk4_stage, m.vertex_count,
-                      inputs=[m.nodes, c, k.S(dt), k.S(weight), k.S(next_coef), int(stage == 3),
-                              s_in, v, self.xs, self.vs, state_in.f, fe,
-                              int(m.loaded_count > 0), self.xa, self.va, s_out],
-                      device=m.device)
+                      inputs=[m.nodes, m.loads, c, k.S(dt), k.S(weight), k.S(next_coef),
+                              int(stage == 3), s_in, v, self.xs, self.vs, state_in.f, fe,
+                              self.xa, self.va, s_out], device=m.device)

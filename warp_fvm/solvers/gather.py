@@ -35,7 +35,7 @@ def make_gather_kernels(precision, material, deterministic: bool = False):
     from ..core.kernels import make_kernels, module_options
 
     k = make_kernels(precision, material, False, deterministic)
-    S, vec2 = k.S, k.vec2
+    S = k.S
 
     @wp.struct
     class Adjacency:
@@ -61,20 +61,7 @@ def make_gather_kernels(precision, material, deterministic: bool = False):
             elif c == 2:
                 g = G[1]
             force = force + P @ g
-        w = nodes.inv_mass[i]
-        gravity = vec2()
-        if w > S(0.0):
-            gravity = nodes.gravity
-        fe = vec2()
-        if loads.active != 0:
-            fe = s_in.f_ext[i]
-        total = vec2(force) + fe
-        if control.active != 0:
-            total = total + control.force[i]
-        v_new = (s_in.v[i] + dt * (w * total + gravity)) / (S(1.0) + dt * nodes.damping)
-        s_out.v[i] = v_new
-        s_out.x[i] = s_in.x[i] + dt * v_new
-        ek.control_work(nodes, control, i, dt, v_new)
+        ek.euler_point(nodes, loads, control, dt, i, k.vec2a(force), s_in, s_out)
         ek.begin(s_in, s_out, i)
 
     return SimpleNamespace(Adjacency=Adjacency, gather_symplectic_euler=gather_symplectic_euler)

@@ -60,18 +60,12 @@ def make_resident_kernels(precision, material, batched: bool, scheme: str, capac
                 j = j0 + lane + it * nb
                 ok = j < j1
                 jj = wp.min(j, j1 - 1)
-                t = ed.triangle[jj]
-                P = k.law.pk1(gk.edge_gradient(ed, jj, x), k.lame_lam(e, t), k.lame_mu(e, t))
-                B = ed.grad[jj]
-                A = ed.area[jj]
-                fb = -A * (P @ B[0])
-                fc = -A * (P @ B[1])
-                fd = -A * (P @ B[2])
+                fa, fb, fc, fd = gk.edge_nodal_forces(e, ed, x, jj)
                 q = ed.vertex[jj]
-                wp.tile_scatter_add(f, q[0] - v0, vec2a(-(fb + fc + fd)), ok)
-                wp.tile_scatter_add(f, q[1] - v0, vec2a(fb), ok)
-                wp.tile_scatter_add(f, q[2] - v0, vec2a(fc), ok)
-                wp.tile_scatter_add(f, q[3] - v0, vec2a(fd), ok)
+                wp.tile_scatter_add(f, q[0] - v0, fa, ok)
+                wp.tile_scatter_add(f, q[1] - v0, fb, ok)
+                wp.tile_scatter_add(f, q[2] - v0, fc, ok)
+                wp.tile_scatter_add(f, q[3] - v0, fd, ok)
     else:
         @wp.func
         def force_phase(e: Elements, ed: Edges, x: wp.array(dtype=vec2), f: Tile, b: Blocks,
@@ -83,14 +77,10 @@ def make_resident_kernels(precision, material, batched: bool, scheme: str, capac
                 ok = t < t1
                 tt = wp.min(t, t1 - 1)
                 tri = e.tri[tt]
-                P = k.law.pk1(k.deformation_gradient(e, tri, x, tt), k.lame_lam(e, tt),
-                              k.lame_mu(e, tt))
-                g = e.corner[tt]
-                fj = P @ g[0]
-                fk = P @ g[1]
-                wp.tile_scatter_add(f, tri[0] - v0, vec2a(-(fj + fk)), ok)
-                wp.tile_scatter_add(f, tri[1] - v0, vec2a(fj), ok)
-                wp.tile_scatter_add(f, tri[2] - v0, vec2a(fk), ok)
+                fi, fj, fk = k.triangle_forces(e, x, tt)
+                wp.tile_scatter_add(f, tri[0] - v0, fi, ok)
+                wp.tile_scatter_add(f, tri[1] - v0, fj, ok)
+                wp.tile_scatter_add(f, tri[2] - v0, fk, ok)
 
     @wp.func
     def take_force(f: Tile, i: int, v0: int, ok: bool):
@@ -108,12 +98,7 @@ def make_resident_kernels(precision, material, batched: bool, scheme: str, capac
         for it in range((l1 - l0 + nb - 1) // nb):
             j = l0 + lane + it * nb
             if j < l1:
-                i = loads.vertex[j]
-                fe = s.f_ext[i]
-                if fe[0] != S(0.0) or fe[1] != S(0.0):
-                    wp.atomic_add(s.work, k.node_slot(nodes, i),
-                                  wp.float64(weight * dt * wp.dot(fe, s.v[i])))
-                s.f_ext[i] = k.traction_at(loads, j, S(clock) * dt)
+                k.advance_traction(loads, nodes, weight, dt, j, s.f_ext, s.v, s, clock)
 
     @wp.func
     def set_stage_tractions(loads: Loads, b: Blocks, dt: S, clock: int, offset: S,
@@ -150,14 +135,6 @@ def make_resident_kernels(precision, material, batched: bool, scheme: str, capac
                 s.clock[0] = s_in.clock[0] + steps
                 b.done[0] = 0
 
-    @wp.func
-    def gravity_of(nodes: Nodes, i: int):
-        w = nodes.inv_mass[i]
-        g = vec2()
-        if w > S(0.0):
-            g = nodes.gravity
-        return g
-
     @wp.kernel(module="unique", module_options=options)
     def symplectic_euler(e: Elements, ed: Edges, nodes: Nodes, loads: Loads,
                          control: ControlArrays, b: Blocks, dt: S, steps: int,
@@ -179,17 +156,7 @@ def make_resident_kernels(precision, material, batched: bool, scheme: str, capac
                 ii = wp.min(i, v1 - 1)
                 fa = take_force(f, ii, v0, ok)
                 if ok:
-                    fe = vec2()
-                    if loads.active != 0:
-                        fe = s.f_ext[ii]
-                    force = vec2(fa) + fe
-                    if control.active != 0:
-                        force = force + control.force[ii]
-                    v_new = (s.v[ii] + dt * (nodes.inv_mass[ii] * force + gravity_of(nodes, ii))) \
-                        / (S(1.0) + dt * nodes.damping)
-                    s.x[ii] = s.x[ii] + dt * v_new
-                    s.v[ii] = v_new
-                    ek.control_work(nodes, control, ii, dt, v_new)
+                    ek.euler_point(nodes, loads, control, dt, ii, fa, s, s)
             barrier(f)
             if loads.active != 0:
                 traction_phase(loads, nodes, b, S(1.0), dt, clock0 + step + 1, s, blk, lane, nb)
@@ -212,10 +179,7 @@ def make_resident_kernels(precision, material, batched: bool, scheme: str, capac
             for it in range((v1 - v0 + nb - 1) // nb):  # drift
                 i = v0 + lane + it * nb
                 if i < v1:
-                    vh = s.v[i] + half * dt * s.a[i]
-                    s.v[i] = vh
-                    s.x[i] = s.x[i] + dt * vh
-                    ek.control_work(nodes, control, i, half * dt, vh)
+                    ek.drift_point(nodes, control, dt, i, s, s)
             barrier(f)
             if loads.active != 0:
                 traction_phase(loads, nodes, b, half, dt, clock0 + step + 1, s, blk, lane, nb)
@@ -227,21 +191,7 @@ def make_resident_kernels(precision, material, batched: bool, scheme: str, capac
                 ii = wp.min(i, v1 - 1)
                 fa = take_force(f, ii, v0, ok)
                 if ok:
-                    fe = vec2()
-                    if loads.active != 0:
-                        fe = s.f_ext[ii]
-                    force = vec2(fa) + fe
-                    if control.active != 0:
-                        force = force + control.force[ii]
-                    vh = s.v[ii]
-                    a = ek.acceleration(nodes, ii, force, vh)
-                    s.a[ii] = a
-                    s.v[ii] = vh + half * dt * a
-                    if loads.active != 0:
-                        if fe[0] != S(0.0) or fe[1] != S(0.0):
-                            wp.atomic_add(s.work, k.node_slot(nodes, ii),
-                                          wp.float64(half * dt * wp.dot(fe, vh)))
-                    ek.control_work(nodes, control, ii, half * dt, vh)
+                    ek.kick_point(nodes, loads, control, dt, ii, fa, s)
             barrier(f)
         finish(b, s_in, s, steps, lane)
 
@@ -292,36 +242,16 @@ def make_resident_kernels(precision, material, batched: bool, scheme: str, capac
                     ii = wp.min(i, v1 - 1)
                     fa = take_force(f, ii, v0, ok)
                     if ok:
-                        fe = vec2()
-                        if loads.active != 0:
-                            if stage == 0 or stage == 3:
-                                fe = s.f_ext[ii]
-                            else:
-                                fe = fe_stage[ii]
-                        force = vec2(fa) + fe
-                        if control.active != 0:
-                            force = force + control.force[ii]
                         kx = vs[ii]
                         if stage == 0:
                             kx = s.v[ii]
-                        kv = ek.acceleration(nodes, ii, force, kx)
-                        sx = xa[ii] + weight * kx
-                        sv = va[ii] + weight * kv
-                        if loads.active != 0:
-                            if fe[0] != S(0.0) or fe[1] != S(0.0):
-                                wp.atomic_add(s.work, k.node_slot(nodes, ii), wp.float64(
-                                    weight * dt / S(6.0) * wp.dot(fe, kx)))
-                        ek.control_work(nodes, control, ii, weight * dt / S(6.0), kx)
-                        if stage == 3:
-                            s.x[ii] = s.x[ii] + dt / S(6.0) * sx
-                            s.v[ii] = s.v[ii] + dt / S(6.0) * sv
-                            xa[ii] = vec2()
-                            va[ii] = vec2()
+                        if stage == 1 or stage == 2:
+                            ek.rk4_point(nodes, loads, control, dt, weight, next_coef, 0, ii,
+                                         fa, fe_stage, kx, s, xs, vs, xa, va, s)
                         else:
-                            xa[ii] = sx
-                            va[ii] = sv
-                            xs[ii] = s.x[ii] + next_coef * dt * kx
-                            vs[ii] = s.v[ii] + next_coef * dt * kv
+                            ek.rk4_point(nodes, loads, control, dt, weight, next_coef,
+                                         int(stage == 3), ii, fa, s.f_ext, kx, s, xs, vs, xa,
+                                         va, s)
                 barrier(f)
         finish(b, s_in, s, steps, lane)
 
