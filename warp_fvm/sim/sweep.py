@@ -164,7 +164,7 @@ class SweepResult:
         return "\n".join(lines)
 
 
-def _named(scene: Scene, i: int) -> Scene:
+def named(scene: Scene, i: int) -> Scene:
     """Variant i of a sweep is named <name>_<i>: its folder, stage and prim."""
     name = f"{scene.name}_{i}"
     return replace(scene, name=name, raw=dict(scene.raw, name=name))
@@ -181,7 +181,7 @@ def run_sweep(variants: list[tuple[Scene, list[str]]], device=None, out_dir=None
     """Run the variants batched (or ``one_by_one`` with ``run_scene``), one folder each under
     ``out_dir`` plus ``sweep.csv``. Failures are recorded in the result, not raised."""
     name = variants[0][0].name
-    variants = [(_named(s, i), o) for i, (s, o) in enumerate(variants)]
+    variants = [(named(s, i), o) for i, (s, o) in enumerate(variants)]
     out_dir = None if out_dir is None else Path(out_dir)
     result = SweepResult(name, str(wp.get_device(device)), [o for _, o in variants],
                          [None] * len(variants), out_dir=out_dir)
@@ -209,22 +209,34 @@ def run_sweep(variants: list[tuple[Scene, list[str]]], device=None, out_dir=None
     return result
 
 
-def _run_batched(variants, device, use_graph, outputs: OutputOptions, should_stop,
-                 result: SweepResult) -> None:
-    scenes = [s for s, _ in variants]
+def run_stacked(variants: list[tuple[int, Scene, list[str]]], device, out_dir: Path | None,
+                outputs: OutputOptions, *, use_graph: bool | None = None, should_stop=None):
+    """Run ``(index, scene, overrides)`` variants stacked in one simulation, variant ``index``
+    into ``out_dir/<name>_<index>/`` (scenes named by ``named``). Returns ``(sim, outcome)``
+    (``loop.LoopOutcome``: ``failure`` holds the position in ``variants`` of the first failing
+    one). Used by ``run_sweep`` and by the batches of ``farm.run_batch``."""
+    scenes = [s for _, s, _ in variants]
     sim = stacked_simulation(scenes, device, use_graph)
     messages = dict.fromkeys(m for i, s in enumerate(scenes) for m in scene_warnings(
         s, sim.model.critical_dt(sim.explicit_method, variant=i)))
     for message in messages:
         log.warning(message)
     recorders = []
-    for i, (scene, overrides) in enumerate(variants):
-        if result.out_dir is not None:
-            folder = result.out_dir / scene.name
-            recorders += scene_recorders(scene, folder, outputs, variant=i)
+    for k, (i, scene, overrides) in enumerate(variants):
+        if out_dir is not None:
+            folder = out_dir / scene.name
+            recorders += scene_recorders(scene, folder, outputs, variant=k)
             _run_info(folder, scene, i, overrides, outputs.usd)
     outcome = run_loop(sim, recorders, total=sim.total_steps, should_stop=should_stop,
                        keep_frames=False, flush_seconds=outputs.flush_seconds)
+    return sim, outcome
+
+
+def _run_batched(variants, device, use_graph, outputs: OutputOptions, should_stop,
+                 result: SweepResult) -> None:
+    sim, outcome = run_stacked([(i, s, o) for i, (s, o) in enumerate(variants)], device,
+                               result.out_dir, outputs, use_graph=use_graph,
+                               should_stop=should_stop)
     result.last = outcome.last
     result.failure, result.interrupted = outcome.failure, outcome.interrupted
     result.steps = sim.step_count
