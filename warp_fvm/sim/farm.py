@@ -1,0 +1,335 @@
+"""Sweeps in batches, with one result per variant: the plan, the batch task, sweep.csv, resume.
+
+A farmed sweep (``warp-fvm sweep ... --workers N | --cluster ADDRESS | --batch-size B``, or
+``--resume DIR``) splits its variants into batches of consecutive indices; each batch is stacked
+and run as one ``sweep.run_stacked`` (one set of launches), on a Dask worker (``cluster.py``) or
+in this process (``run_local``). Unlike a plain ``run_sweep``, every variant ends on its own:
+
+- ``DIR/sweep.json``: the plan (scene file, its SHA-256, the ``--set`` list, options), written
+  first, so that ``--resume DIR`` rebuilds the same variants;
+- ``DIR/<name>_<i>/result.json``: written (atomically) when variant i ended, ``done`` or
+  ``failed`` (a physical failure, exit-3 kind: it is final, a rerun would fail the same way);
+- ``DIR/sweep.csv``: one row per variant, appended (and flushed) by the client as they end, and
+  rewritten sorted by variant at the end; columns ``variant, overrides``, the series columns of
+  the last frame, ``failed`` (0/1), ``status`` (``done``, ``failed``, ``error``: could not be run
+  after the retries, with the reason; ``missing``: not run, the sweep was interrupted) and
+  ``reason``.
+
+A variant that fails physically fails alone: ``run_batch`` records it and runs the rest of the
+batch again without it, from the start (on the CPU their outputs are bit for bit the same, since
+stacked variants do not interact). A batch skips the variants that already have a result.json,
+so a retried batch or a resumed sweep runs only what is missing. A batch logs the setup warnings
+of its first variant only (``sweep.run_stacked``). This module imports no Dask.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import math
+import os
+import time as wallclock
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..core.diagnostics import SERIES_COLUMNS
+from ..errors import SceneError
+from ..io.scene import resolve_scene_path
+from .runner import OutputOptions
+from .sweep import expand_sweep, named, run_stacked
+
+PLAN_FILE, RESULT_FILE, TABLE_FILE = "sweep.json", "result.json", "sweep.csv"
+TABLE_COLUMNS = ("variant", "overrides", *SERIES_COLUMNS, "failed", "status", "reason")
+FINAL = ("done", "failed")  # statuses that a resume keeps
+
+# Batch size rule (docs/scaling.md, benchmarks/cluster_scaling.py): a task should step at least
+# MIN_TASK_WORK triangle-steps, so that the fixed cost of a task (scheduling, building and
+# capturing the stacked model, opening its files) stays under 5 % of it; a CUDA batch need not
+# hold more than FILL_TRIANGLES triangles to fill one GPU.
+MIN_TASK_WORK = {"cpu": 2.0e8, "cuda": 4.0e9}  # triangle-steps
+FILL_TRIANGLES = 3.0e5
+
+
+# -- the plan ----------------------------------------------------------------------------------
+def _sha256(path: str) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+@dataclass
+class SweepPlan:
+    """The variants of a farmed sweep (named ``<name>_<i>``) and where they go.
+
+    source: the scene file [absolute path]; overrides: the ``--set`` assignments; usd: write a
+    USD stage per variant; batch_size: variants per batch (None: ``auto_batch_size``)."""
+
+    source: str
+    overrides: list[str]
+    variants: list[tuple]  # (Scene, overrides of that variant)
+    out_dir: Path
+    usd: bool = True
+    batch_size: int | None = None
+
+    @property
+    def name(self) -> str:
+        return self.variants[0][0].name.rsplit("_", 1)[0]
+
+    @classmethod
+    def create(cls, scene, overrides, out_dir, *, usd=True, batch_size=None) -> "SweepPlan":
+        """Expand ``scene`` (a file or built-in name) and its ``--set`` list (SceneError)."""
+        path = resolve_scene_path(scene)
+        source = str(path.resolve()) if path.exists() else str(scene)
+        variants = expand_sweep(source, overrides)
+        return cls(source, list(overrides), [(named(s, i), o) for i, (s, o) in
+                                             enumerate(variants)], Path(out_dir), usd, batch_size)
+
+    def folder(self, i: int) -> Path:
+        return self.out_dir / self.variants[i][0].name
+
+    def save(self) -> None:
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        info = {"scene": self.source, "scene_sha256": _sha256(self.source),
+                "overrides": self.overrides, "variants": len(self.variants), "usd": self.usd,
+                "batch_size": self.batch_size}
+        tmp = self.out_dir / f".{PLAN_FILE}.partial"
+        tmp.write_text(json.dumps(info, indent=1), encoding="utf-8")
+        os.replace(tmp, self.out_dir / PLAN_FILE)
+
+    @classmethod
+    def load(cls, out_dir) -> "SweepPlan":
+        """The plan of ``out_dir/sweep.json``; SceneError when it is missing, or when the scene
+        file changed or now gives another number of variants."""
+        out_dir = Path(out_dir)
+        path = out_dir / PLAN_FILE
+        try:
+            info = json.loads(path.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise SceneError("not a farmed sweep folder (no sweep.json; made by warp-fvm sweep "
+                             "with --workers, --cluster or --batch-size)", str(out_dir)) from None
+        except (OSError, ValueError) as exc:
+            raise SceneError(f"cannot read sweep.json: {exc}", str(path)) from None
+        source = info["scene"]
+        if not Path(source).exists() or _sha256(source) != info["scene_sha256"]:
+            raise SceneError("the scene file is missing or changed since the sweep started",
+                             source)
+        plan = cls.create(source, info["overrides"], out_dir, usd=info["usd"],
+                          batch_size=info.get("batch_size"))
+        if len(plan.variants) != info["variants"]:
+            raise SceneError(f"gives {len(plan.variants)} variants, sweep.json recorded "
+                             f"{info['variants']}", source)
+        return plan
+
+
+def auto_batch_size(plan: SweepPlan, slots: int, cuda: bool = False) -> int:
+    """Variants per batch: enough steps that the per-task cost stays under 5 %
+    (``MIN_TASK_WORK``), at most what fills a GPU (``FILL_TRIANGLES``) and at most an equal
+    share of the ``slots`` (devices working at once), so that every slot gets work."""
+    scene = plan.variants[0][0]
+    work = scene.mesh.triangle_count * scene.time.steps  # triangle-steps of one variant
+    n = len(plan.variants)
+    size = math.ceil(MIN_TASK_WORK["cuda" if cuda else "cpu"] / max(work, 1))
+    if cuda:
+        size = max(size, math.ceil(FILL_TRIANGLES / scene.mesh.triangle_count))
+    return max(1, min(size, math.ceil(n / max(slots, 1))))
+
+
+def plan_batches(indices: list[int], size: int) -> list[list[int]]:
+    """Consecutive chunks of ``size`` variant indices."""
+    return [indices[k:k + size] for k in range(0, len(indices), size)]
+
+
+# -- results -----------------------------------------------------------------------------------
+def make_row(i: int, overrides, status: str, frame=None, reason: str = "") -> dict:
+    """One variant's result: ``frame`` the values of its last frame (``Frame.row()``)."""
+    return {"variant": i, "overrides": list(overrides), "status": status,
+            "frame": None if frame is None else list(frame), "reason": reason}
+
+
+def write_result(folder: Path, row: dict) -> dict:
+    tmp = folder / f".{RESULT_FILE}.partial"
+    tmp.write_text(json.dumps(row), encoding="utf-8")
+    os.replace(tmp, folder / RESULT_FILE)
+    return row
+
+
+def read_result(folder: Path) -> dict | None:
+    """The result.json of a variant folder (None when the variant has not ended)."""
+    try:
+        row = json.loads((folder / RESULT_FILE).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return row if row.get("status") in FINAL else None
+
+
+def finished(plan: SweepPlan) -> dict[int, dict]:
+    """The variants of ``plan`` that already ended (from their result.json)."""
+    return {i: row for i in range(len(plan.variants))
+            if (row := read_result(plan.folder(i))) is not None}
+
+
+def run_batch(variants: list[tuple], out_dir, device=None, usd: bool = True,
+              should_stop=None) -> list[dict]:
+    """Run ``(index, scene, overrides)`` variants stacked (scenes named ``<name>_<index>``)
+    into ``out_dir``; returns the rows of those that ended (with a result.json), including
+    those that had ended before. A variant that fails physically is recorded ``failed`` and the
+    others are run again without it; an interruption returns what has ended."""
+    out_dir = Path(out_dir)
+    rows, todo = {}, []
+    for i, scene, overrides in variants:
+        row = read_result(out_dir / scene.name)
+        if row is not None:
+            rows[i] = row
+        else:
+            todo.append((i, scene, overrides))
+    outputs = OutputOptions(usd=usd, plot=False)
+    while todo:
+        _, outcome = run_stacked(todo, device, out_dir, outputs, should_stop=should_stop,
+                                 warn_first_only=True)
+        if outcome.interrupted:
+            break
+        if outcome.failure is None:
+            for k, (i, scene, overrides) in enumerate(todo):
+                rows[i] = write_result(out_dir / scene.name,
+                                       make_row(i, overrides, "done", outcome.last[k].row()))
+            break
+        k, failure = outcome.failure
+        i, scene, overrides = todo.pop(k)
+        rows[i] = write_result(out_dir / scene.name,
+                               make_row(i, overrides, "failed", outcome.last[k].row(),
+                                        f"simulation failed at {failure}"))
+    return [rows[i] for i, _, _ in variants if i in rows]
+
+
+# -- sweep.csv ---------------------------------------------------------------------------------
+def _cells(row: dict) -> list:
+    frame = row["frame"] or [""] * len(SERIES_COLUMNS)
+    return [row["variant"], " ".join(row["overrides"]),
+            *(repr(v) if isinstance(v, float) else v for v in frame),
+            int(row["status"] != "done"), row["status"], row["reason"]]
+
+
+class SweepTable:
+    """``DIR/sweep.csv`` of a farmed sweep: the rows of ``rows`` (ended before), then each
+    ``add``-ed row appended and flushed; ``close()`` rewrites it sorted by variant, with a
+    ``missing`` row for each variant of ``plan`` that has none."""
+
+    def __init__(self, plan: SweepPlan, rows: dict[int, dict]):
+        self.plan, self.rows = plan, dict(rows)
+        self.path = plan.out_dir / TABLE_FILE
+        self._file = open(self.path, "w", newline="", encoding="utf-8")
+        self._csv = csv.writer(self._file, lineterminator="\n")
+        self._csv.writerow(TABLE_COLUMNS)
+        for i in sorted(self.rows):
+            self._csv.writerow(_cells(self.rows[i]))
+        self._file.flush()
+
+    def add(self, row: dict) -> None:
+        self.rows[row["variant"]] = row
+        self._csv.writerow(_cells(row))
+        self._file.flush()
+
+    def close(self) -> None:
+        if self._file.closed:
+            return
+        self._file.close()
+        tmp = self.path.with_name(f".{TABLE_FILE}.partial")
+        with open(tmp, "w", newline="", encoding="utf-8") as f:
+            w = csv.writer(f, lineterminator="\n")
+            w.writerow(TABLE_COLUMNS)
+            for i, (_, overrides) in enumerate(self.plan.variants):
+                w.writerow(_cells(self.rows.get(i) or make_row(i, overrides, "missing")))
+        os.replace(tmp, self.path)
+
+
+# -- the outcome -------------------------------------------------------------------------------
+@dataclass
+class FarmResult:
+    """What a farmed sweep did. ``rows``: variant -> row of every variant that has one;
+    ``ran``: variants that ended in this call; ``retries``: batches submitted again."""
+
+    plan: SweepPlan
+    device: str
+    workers: int  # Dask workers; 0: batches run in this process
+    batch_size: int
+    batches: int
+    rows: dict[int, dict] = field(default_factory=dict)
+    ran: int = 0
+    retries: int = 0
+    wall_time: float = 0.0  # [s]
+    interrupted: bool = False
+
+    def count(self, status: str) -> int:
+        if status == "missing":
+            return len(self.plan.variants) - len(self.rows)
+        return sum(r["status"] == status for r in self.rows.values())
+
+    @property
+    def failures(self) -> list[dict]:
+        return [self.rows[i] for i in sorted(self.rows) if self.rows[i]["status"] != "done"]
+
+    def summary(self) -> str:
+        n = len(self.plan.variants)
+        rate = self.ran / self.wall_time if self.wall_time > 0 else float("nan")
+        where = f"on {self.workers} workers" if self.workers else "in this process"
+        return (f"{self.plan.name}: {n} variants in batches of {self.batch_size} {where} "
+                f"({self.device}): {self.ran} run in "
+                f"{self.wall_time:.3f} s ({rate:.3g} variants/s); {self.count('done')} done, "
+                f"{self.count('failed')} failed, {self.count('error')} error, "
+                f"{self.count('missing')} missing\nwrote {self.plan.out_dir}/"
+                f"{self.plan.name}_<i>/ and {self.plan.out_dir / TABLE_FILE}")
+
+
+@dataclass
+class Progress:
+    """Counts for a progress display: variants done, failed, error, in flight (running) of
+    ``total``; ``ran`` ended in this call over ``elapsed`` [s]."""
+
+    total: int
+    done: int
+    failed: int
+    error: int
+    running: int
+    ran: int
+    elapsed: float
+
+    @property
+    def rate(self) -> float:
+        """Variants ended per second in this call."""
+        return self.ran / self.elapsed if self.elapsed > 0 else 0.0
+
+
+def progress_of(result: FarmResult, running: int, start: float) -> Progress:
+    return Progress(len(result.plan.variants), result.count("done"), result.count("failed"),
+                    result.count("error"), running, result.ran,
+                    wallclock.perf_counter() - start)
+
+
+def run_local(plan: SweepPlan, device=None, *, should_stop=None, on_progress=None) -> FarmResult:
+    """Run the missing variants of ``plan`` batch after batch in this process (no Dask)."""
+    plan.save()
+    rows = finished(plan)
+    todo = [i for i in range(len(plan.variants)) if i not in rows]
+    size = plan.batch_size or len(todo) or 1
+    batches = plan_batches(todo, size)
+    result = FarmResult(plan, str(device), 0, size, len(batches), rows)
+    table = SweepTable(plan, rows)
+    start = wallclock.perf_counter()
+    try:
+        for batch in batches:
+            got = run_batch([(i, *plan.variants[i]) for i in batch], plan.out_dir, device,
+                            plan.usd, should_stop)
+            for row in got:
+                table.add(row)
+                result.rows[row["variant"]] = row
+            result.ran += len(got)
+            if on_progress is not None:
+                on_progress(progress_of(result, 0, start))
+            if len(got) < len(batch):  # interrupted inside the batch
+                result.interrupted = True
+                break
+    except KeyboardInterrupt:
+        result.interrupted = True
+    finally:
+        table.close()
+        result.wall_time = wallclock.perf_counter() - start
+    return result
