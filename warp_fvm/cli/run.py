@@ -6,7 +6,8 @@ import argparse
 from pathlib import Path
 
 from ..errors import SceneError
-from .console import EXIT_OK, Progress, StopFlag, report, select_device
+from .console import (EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, Progress, StopFlag, report,
+                      select_device)
 
 RUN_DESCRIPTION = """\
 Simulate a scene and print a summary. Writes into DIR (default out/<name>):
@@ -26,7 +27,18 @@ product; other --set apply to every variant. time.*, precision, integrator.*,
 material.model, gravity and damping must be equal across variants. Writes:
   DIR/<name>_<i>/   series.csv, <name>_<i>.usd (unless --no-usd), run.json
   DIR/sweep.csv     per variant: overrides, steps and the final energies
-The first failing variant stops the batch (exit 3, naming the variant)."""
+The first failing variant stops the batch (exit 3, naming the variant).
+
+Farmed (--workers N, --cluster ADDRESS or --batch-size B; needs the [cluster]
+extra for Dask): the variants are split into batches, each stacked and run as
+one task (on a Dask worker, its own device); each variant ends on its own:
+DIR/<name>_<i>/result.json, a row in DIR/sweep.csv as it ends (status done,
+failed, error or missing, and the reason), DIR/sweep.json (the plan). A
+variant that fails physically fails alone; a batch whose task raised or whose
+worker died is retried on another worker (--retries times), then its variants
+are 'error'. Exit 3 once all have ended if any failed or errored (each named
+on stderr and in sweep.csv); 130 when interrupted, every ended variant kept:
+'warp-fvm sweep --resume DIR' runs what is missing (also the 'error' ones)."""
 
 
 def add_device_flags(p: argparse.ArgumentParser) -> None:
@@ -79,7 +91,8 @@ def add_parsers(sub) -> None:
     sweep = sub.add_parser("sweep", help="run many variants of a scene batched on one device",
                            description=SWEEP_DESCRIPTION,
                            formatter_class=argparse.RawDescriptionHelpFormatter)
-    sweep.add_argument("scene", metavar="SCENE", help="scene file or built-in scene name")
+    sweep.add_argument("scene", nargs="?", default=None, metavar="SCENE",
+                       help="scene file or built-in scene name (not with --resume)")
     add_device_flags(sweep)
     sweep.add_argument("--set", dest="overrides", action="append", default=[],
                        metavar="KEY=VALUE", help="override a scene key; a list value sweeps "
@@ -90,6 +103,24 @@ def add_parsers(sub) -> None:
     sweep.add_argument("--no-usd", action="store_true", help="write no USD stages")
     sweep.add_argument("--one-by-one", action="store_true",
                        help="run the variants one after the other instead of batched")
+    farm = sweep.add_argument_group("farmed sweeps (batches as Dask tasks; see above)")
+    farm.add_argument("--workers", type=int, default=None, metavar="N",
+                      help="start a local Dask cluster of N worker processes, one device each")
+    farm.add_argument("--cluster", default=None, metavar="ADDRESS",
+                      help="run on the Dask scheduler at ADDRESS (tcp://host:8786 or a "
+                           "scheduler file); DIR must be on a file system the workers share")
+    farm.add_argument("--gpus-per-worker", type=int, default=1, metavar="G",
+                      help="with --device cuda: GPUs per worker, one batch on each at once "
+                           "(default: 1)")
+    farm.add_argument("--batch-size", type=int, default=None, metavar="B",
+                      help="variants per batch (default: enough work per task that its fixed "
+                           "cost stays under 5 %%, at most what fills a GPU; docs/scaling.md); "
+                           "without --workers/--cluster the batches run here one after another")
+    farm.add_argument("--retries", type=int, default=2, metavar="R",
+                      help="tries again of a batch that raised or lost its worker (default: 2)")
+    farm.add_argument("--resume", type=Path, default=None, metavar="DIR",
+                      help="continue the farmed sweep in DIR: run the variants without a "
+                           "result (the scene and --set come from DIR/sweep.json)")
     resume = sub.add_parser("resume", help="continue a run from its last checkpoint",
                             description="Continue the run in DIR (started with "
                                         "--checkpoint-every) from its last checkpoint, with the "
@@ -140,6 +171,10 @@ def cmd_run(args) -> int:
 def cmd_sweep(args) -> int:
     from ..sim.sweep import expand_sweep, run_sweep
 
+    if args.workers or args.cluster or args.resume or args.batch_size:
+        return _farmed_sweep(args)
+    if args.scene is None:
+        raise SceneError("give a scene file or name (or --resume DIR)", "SCENE")
     variants = expand_sweep(args.scene, args.overrides)
     device = select_device(args.device)
     out = args.out if args.out is not None else Path("out") / f"{variants[0][0].name}_sweep"
@@ -153,6 +188,128 @@ def cmd_sweep(args) -> int:
         failure = (f"{variants[i][0].source}: variant {i} ({' '.join(variants[i][1])}): "
                    f"simulation failed at {cause}")
     return report(result, variants[0][0].source, args.quiet, failure)
+
+
+def _check_farm_flags(args) -> None:
+    """SceneError (exit 2, naming the flag) for flags that do not go together."""
+    for flag, value, low in (("--workers", args.workers, 1), ("--batch-size", args.batch_size, 1),
+                             ("--retries", args.retries, 0),
+                             ("--gpus-per-worker", args.gpus_per_worker, 1)):
+        if value is not None and value < low:
+            raise SceneError(f"must be >= {low}", flag, None, value)
+    clash = [(a, b) for a, b, on in (
+        ("--workers", "--cluster", args.workers and args.cluster),
+        ("--resume", "SCENE", args.resume and args.scene),
+        ("--resume", "--set", args.resume and args.overrides),
+        ("--resume", "--out", args.resume and args.out),
+        ("--resume", "--no-usd", args.resume and args.no_usd),
+        ("--one-by-one", "--workers/--cluster/--batch-size/--resume", args.one_by_one),
+        ("--no-graph", "--workers/--cluster/--batch-size/--resume", args.no_graph)) if on]
+    if clash:
+        raise SceneError(f"cannot be combined with {clash[0][1]}", clash[0][0])
+    if args.scene is None and args.resume is None:
+        raise SceneError("give a scene file or name (or --resume DIR)", "SCENE")
+    if args.gpus_per_worker != 1 and not args.device.startswith("cuda"):
+        raise SceneError("needs --device cuda", "--gpus-per-worker", None, args.gpus_per_worker)
+    if args.cluster and args.device not in ("cpu", "cuda"):
+        raise SceneError("give cpu or cuda with --cluster: each worker uses its own GPUs",
+                         "--device", None, args.device)
+
+
+def _farmed_sweep(args) -> int:
+    from ..sim.farm import SweepPlan, run_local
+
+    _check_farm_flags(args)
+    if args.resume is not None:
+        plan = SweepPlan.load(args.resume)
+        plan.batch_size = args.batch_size or plan.batch_size
+    else:
+        plan = SweepPlan.create(args.scene, args.overrides, args.out or Path("out"),
+                                usd=not args.no_usd, batch_size=args.batch_size)
+        if args.out is None:
+            plan.out_dir = Path("out") / f"{plan.name}_sweep"
+    cuda = args.device.startswith("cuda")
+    if args.cluster is None:  # the device is this machine's
+        device = select_device(args.device)
+        if args.workers and cuda:
+            import warp as wp
+
+            need = args.workers * args.gpus_per_worker
+            if wp.get_cuda_device_count() < need:
+                raise SceneError(f"needs {need} GPUs, this machine has "
+                                 f"{wp.get_cuda_device_count()}", "--workers", None,
+                                 args.workers)
+    progress = None if args.quiet else FarmProgress()
+    with StopFlag() as stop:
+        if args.workers or args.cluster:
+            from ..sim.cluster import connect, run_on_cluster
+
+            with connect(args.cluster, args.workers, gpus_per_worker=args.gpus_per_worker,
+                         cuda=cuda) as farm:
+                result = run_on_cluster(plan, farm, "cuda" if cuda else "cpu",
+                                        retries=args.retries, should_stop=stop,
+                                        on_progress=progress)
+        else:
+            result = run_local(plan, device, should_stop=stop, on_progress=progress)
+    if progress is not None:
+        progress.close()
+    return _farm_report(result, args.quiet)
+
+
+def _farm_report(result, quiet: bool) -> int:
+    """Summary, one ``error:`` line per variant that did not end well (ten at most) and the
+    exit code: 130 interrupted, 3 if any variant failed or errored, else 0."""
+    import sys
+
+    plan = result.plan
+    if not quiet:
+        print(result.summary())
+    bad = result.failures
+    for row in bad[:10]:
+        what = "" if row["status"] == "failed" else "could not be run: "
+        print(f"error: {plan.source}: variant {row['variant']} ({' '.join(row['overrides'])}): "
+              f"{what}{row['reason']}", file=sys.stderr)
+    if len(bad) > 10:
+        print(f"error: {len(bad) - 10} more in {plan.out_dir / 'sweep.csv'}", file=sys.stderr)
+    if result.interrupted:
+        print(f"interrupted: {len(result.rows)} of {len(plan.variants)} variants ended and are "
+              f"kept; 'warp-fvm sweep --resume {plan.out_dir}' runs the rest", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    if any(r["status"] == "error" for r in bad):
+        print(f"error: 'warp-fvm sweep --resume {plan.out_dir}' tries the 'error' variants "
+              f"again", file=sys.stderr)
+    return EXIT_FAILED if bad else EXIT_OK
+
+
+class FarmProgress:
+    """The progress line of a farmed sweep on a terminal (refreshed at most every
+    ``interval`` [s]); elsewhere one line every ``log_every`` [s]."""
+
+    def __init__(self, stream=None, interval: float = 0.5, log_every: float = 30.0):
+        import sys
+        import time
+
+        self.stream = stream if stream is not None else sys.stderr
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.every = interval if self.tty else log_every
+        self._clock, self._last, self._shown = time.perf_counter, time.perf_counter(), False
+
+    def __call__(self, p) -> None:
+        if self._clock() - self._last < self.every:
+            return
+        self._last = self._clock()
+        left = p.total - p.done - p.failed - p.error
+        eta = f"{left / p.rate:,.0f} s left" if p.rate > 0 else "--"
+        line = (f"{p.done + p.failed + p.error}/{p.total} variants: {p.done} done, {p.failed} "
+                f"failed, {p.error} error, {p.running} running, {p.rate:.3g} variants/s, {eta}")
+        self.stream.write(f"\r{line} " if self.tty else line + "\n")
+        self.stream.flush()
+        self._shown = self.tty
+
+    def close(self) -> None:
+        if self._shown:
+            self.stream.write("\n")
+            self.stream.flush()
 
 
 def cmd_resume(args) -> int:
