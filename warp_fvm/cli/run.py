@@ -171,7 +171,7 @@ def cmd_run(args) -> int:
 def cmd_sweep(args) -> int:
     from ..sim.sweep import expand_sweep, run_sweep
 
-    if args.workers or args.cluster or args.resume or args.batch_size:
+    if any(v is not None for v in (args.workers, args.cluster, args.resume, args.batch_size)):
         return _farmed_sweep(args)
     if args.scene is None:
         raise SceneError("give a scene file or name (or --resume DIR)", "SCENE")
@@ -198,7 +198,7 @@ def _check_farm_flags(args) -> None:
         if value is not None and value < low:
             raise SceneError(f"must be >= {low}", flag, None, value)
     clash = [(a, b) for a, b, on in (
-        ("--workers", "--cluster", args.workers and args.cluster),
+        ("--workers", "--cluster", args.workers is not None and args.cluster is not None),
         ("--resume", "SCENE", args.resume and args.scene),
         ("--resume", "--set", args.resume and args.overrides),
         ("--resume", "--out", args.resume and args.out),

@@ -27,7 +27,7 @@ from collections import deque
 
 from ..errors import SceneError
 from .farm import (FarmResult, SweepPlan, SweepTable, auto_batch_size, finished, make_row,
-                   plan_batches, progress_of, run_batch)
+                   plan_batches, progress_of, read_result, run_batch)
 
 log = logging.getLogger("warp_fvm")
 
@@ -185,8 +185,6 @@ def batch_task(variants: list[tuple], out_dir: str, device: str = "cpu",
     except Exception as exc:  # noqa: BLE001 - reported to the client, which retries
         from pathlib import Path
 
-        from .farm import read_result
-
         rows = [r for i, s, _ in variants if (r := read_result(Path(out_dir) / s.name))]
         return {"rows": rows, "worker": worker, "error": f"{type(exc).__name__}: {exc}",
                 "seconds": wallclock.perf_counter() - start}
@@ -198,10 +196,11 @@ def run_on_cluster(plan: SweepPlan, farm: Farm, device: str = "cpu", *, retries:
                    on_result=None, poll: float = 0.05) -> FarmResult:
     """Run the missing variants of ``plan`` as batch tasks on ``farm``; see the module doc.
 
-    window: tasks in flight (default twice the worker threads); should_stop(): polled every
-    ``poll`` [s], stops submitting and cancels what is queued (a batch already running ends on
-    its worker, and its variants are kept); on_progress(farm.Progress) after each change and
-    every second; on_result(task output) after each task (tests, benchmarks)."""
+    window: tasks in flight (default twice the worker threads). should_stop(): polled every
+    ``poll`` [s]; once true, nothing more is submitted, the queued tasks are cancelled and the
+    running ones are waited for (their variants are kept); a ``KeyboardInterrupt`` (a second
+    signal) cancels them all at once. on_progress(farm.Progress): after each task and every
+    second; on_result(task output): after each task (tests, benchmarks)."""
     from distributed import as_completed
 
     plan.save()
@@ -232,12 +231,20 @@ def run_on_cluster(plan: SweepPlan, farm: Farm, device: str = "cpu", *, retries:
             running = sum(len(b) for b, _ in list(inflight.values())[:slots])
             on_progress(progress_of(result, running, start))
 
+    def stop():  # cancel what no worker has started; the running batches end
+        result.interrupted = True
+        pending.clear()
+        busy = {key for keys in farm.client.processing().values() for key in keys}
+        for future in [f for f in inflight if f.key not in busy]:
+            future.cancel()
+            del inflight[future]
+
     try:
-        while pending or inflight:
+        while inflight or pending:
+            if not result.interrupted and should_stop is not None and should_stop():
+                stop()
             while pending and len(inflight) < window:
                 submit(*pending.popleft())
-            if should_stop is not None and should_stop():
-                raise KeyboardInterrupt
             if not done_queue.has_ready():
                 wallclock.sleep(poll)
                 if wallclock.perf_counter() - last_shown > 1.0:
@@ -245,6 +252,8 @@ def run_on_cluster(plan: SweepPlan, farm: Farm, device: str = "cpu", *, retries:
                     last_shown = wallclock.perf_counter()
                 continue
             for future in done_queue.next_batch(block=False):
+                if future not in inflight:  # cancelled
+                    continue
                 batch, attempt = inflight.pop(future)
                 try:
                     out = future.result()
@@ -253,13 +262,12 @@ def run_on_cluster(plan: SweepPlan, farm: Farm, device: str = "cpu", *, retries:
                 if on_result is not None:
                     on_result(out)
                 for row in out["rows"]:
-                    if row["variant"] not in result.rows or \
-                            result.rows[row["variant"]]["status"] not in ("done", "failed"):
+                    if row["variant"] not in result.rows:
                         table.add(row)
                         result.rows[row["variant"]] = row
                         result.ran += 1
                 missing = [i for i in batch if i not in result.rows]
-                if "error" in out and missing:
+                if "error" in out and missing and not result.interrupted:
                     _retry_or_give_up(out, missing, attempt, retries, plan, table, result,
                                       lambda b, a, w=out["worker"]: pending.appendleft((b, a, w)))
             show()
@@ -268,12 +276,19 @@ def run_on_cluster(plan: SweepPlan, farm: Farm, device: str = "cpu", *, retries:
         for future in list(inflight):
             future.cancel()
     finally:
+        if result.interrupted:  # a cancelled task may have ended before it was cancelled
+            for i in todo:
+                if i not in result.rows and (row := read_result(plan.folder(i))) is not None:
+                    table.add(row)
+                    result.rows[i] = row
+                    result.ran += 1
         table.close()
         result.wall_time = wallclock.perf_counter() - start
     return result
 
 
 def _retry_or_give_up(out, missing, attempt, retries, plan, table, result, again) -> None:
+    """Submit ``missing`` again (``again(batch, attempt)``) or record them as ``error``."""
     reason = " ".join(out["error"].split())[:300]
     span = f"variants {missing[0]}-{missing[-1]}" if len(missing) > 1 else f"variant {missing[0]}"
     if attempt <= retries:
