@@ -169,6 +169,30 @@ def test_interrupted_client_keeps_what_ended_and_resume_runs_the_rest(tmp_path, 
     assert all(r["status"] == "done" for r in table(plan.out_dir))
 
 
+def test_sigint_to_the_cli_keeps_what_ended_and_resume_finishes(tmp_path, farm, singles):
+    # the real command with its own local cluster (--workers 2), stopped by SIGINT mid-sweep
+    out = tmp_path / "sweep"
+    proc = subprocess.Popen([sys.executable, "-m", "warp_fvm", "sweep", TRACTION,
+                             *sum((["--set", o] for o in SWEEP), []), "--workers", "2",
+                             "--batch-size", "1", "--no-usd", "--quiet", "--out", str(out)],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None and not (
+            (out / "sweep.csv").exists() and len(table(out)) >= 2):
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "interrupted:" in err and "--resume" in err
+    ended = [int(r["variant"]) for r in table(out) if r["status"] == "done"]
+    assert 2 <= len(ended) < 64
+    assert all((out / f"cantilever_traction_{i}" / "result.json").exists() for i in ended)
+    assert main(["sweep", "--resume", str(out), "--quiet", "--batch-size", "16", "--cluster",
+                 farm.client.scheduler.address]) == 0
+    for i in range(64):
+        assert series(out, i) == singles[i], f"variant {i}"
+
+
 def test_local_batches_without_dask(tmp_path, singles):
     # --batch-size alone: the batches run in this process; the plain sweep imports no Dask
     out = tmp_path / "local"
