@@ -27,7 +27,7 @@ from collections import deque
 
 from ..errors import SceneError
 from .farm import (FarmResult, SweepPlan, SweepTable, auto_batch_size, finished, make_row,
-                   plan_batches, progress_of, read_result, run_batch)
+                   plan_batches, progress_of, read_result, run_batch, setup_warnings)
 
 log = logging.getLogger("warp_fvm")
 
@@ -204,6 +204,8 @@ def run_on_cluster(plan: SweepPlan, farm: Farm, device: str = "cpu", *, retries:
     from distributed import as_completed
 
     plan.save()
+    for message in setup_warnings(plan):
+        log.warning(message)
     rows = finished(plan)
     todo = [i for i in range(len(plan.variants)) if i not in rows]
     slots = max(farm.slots, 1)

@@ -18,8 +18,10 @@ in this process (``run_local``). Unlike a plain ``run_sweep``, every variant end
 A variant that fails physically fails alone: ``run_batch`` records it and runs the rest of the
 batch again without it, from the start (on the CPU their outputs are bit for bit the same, since
 stacked variants do not interact). A batch skips the variants that already have a result.json,
-so a retried batch or a resumed sweep runs only what is missing. A batch logs the setup warnings
-of its first variant only (``sweep.run_stacked``). This module imports no Dask.
+so a retried batch or a resumed sweep runs only what is missing. The setup warnings
+(``advice.scene_warnings``: dt above the critical step, ...) are those of variant 0, logged once
+by the client (``setup_warnings``), not by every batch; a variant that does blow up is reported
+``failed``. This module imports no Dask.
 """
 
 from __future__ import annotations
@@ -27,27 +29,39 @@ from __future__ import annotations
 import csv
 import hashlib
 import json
+import logging
 import math
 import os
 import time as wallclock
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..core import stability
 from ..core.diagnostics import SERIES_COLUMNS
 from ..errors import SceneError
 from ..io.scene import resolve_scene_path
+from ..io.scene_build import scene_omega_max
+from .advice import scene_warnings
 from .runner import OutputOptions
 from .sweep import expand_sweep, named, run_stacked
+
+log = logging.getLogger("warp_fvm")
 
 PLAN_FILE, RESULT_FILE, TABLE_FILE = "sweep.json", "result.json", "sweep.csv"
 TABLE_COLUMNS = ("variant", "overrides", *SERIES_COLUMNS, "failed", "status", "reason")
 FINAL = ("done", "failed")  # statuses that a resume keeps
 
-# Batch size rule (docs/scaling.md, benchmarks/cluster_scaling.py): a task should step at least
-# MIN_TASK_WORK triangle-steps, so that the fixed cost of a task (scheduling, building and
-# capturing the stacked model, opening its files) stays under 5 % of it; a CUDA batch need not
-# hold more than FILL_TRIANGLES triangles to fill one GPU.
-MIN_TASK_WORK = {"cpu": 2.0e8, "cuda": 4.0e9}  # triangle-steps
+# Batch size rule (docs/scaling.md; constants from benchmarks/cluster_scaling.py on the 2-core
+# development CPU, benchmarks/results/cluster_scaling_cpu_dev2core.txt). A task has a fixed cost
+# c0 (Dask round trip, stacking and capturing the model, opening files: ~0.07 s there); it stays
+# under 5 % when the task lasts at least 19 c0 (MIN_TASK_SECONDS). A variant costs about its
+# triangle-steps / STEP_RATE plus FRAME_SECONDS per output frame (diagnostics, checks, its
+# series row, on the host). The CUDA values are estimates, not measured here (no GPU was lent):
+# c0 assumed 0.2 s, the step rate that of a stacked batch on the H100 (sweep_rate_h100.txt), and
+# a batch need not hold more than FILL_TRIANGLES triangles to fill one GPU.
+MIN_TASK_SECONDS = {"cpu": 1.4, "cuda": 4.0}  # [s]
+STEP_RATE = {"cpu": 6.0e7, "cuda": 1.0e10}  # [triangle-steps/s]
+FRAME_SECONDS = 2.0e-4  # [s] per output frame of one variant (host)
 FILL_TRIANGLES = 3.0e5
 
 
@@ -121,16 +135,25 @@ class SweepPlan:
 
 
 def auto_batch_size(plan: SweepPlan, slots: int, cuda: bool = False) -> int:
-    """Variants per batch: enough steps that the per-task cost stays under 5 %
-    (``MIN_TASK_WORK``), at most what fills a GPU (``FILL_TRIANGLES``) and at most an equal
+    """Variants per batch: enough that a task lasts ``MIN_TASK_SECONDS`` (its fixed cost then
+    stays under 5 %), at least what fills a GPU (``FILL_TRIANGLES``), and at most an equal
     share of the ``slots`` (devices working at once), so that every slot gets work."""
+    kind = "cuda" if cuda else "cpu"
     scene = plan.variants[0][0]
-    work = scene.mesh.triangle_count * scene.time.steps  # triangle-steps of one variant
-    n = len(plan.variants)
-    size = math.ceil(MIN_TASK_WORK["cuda" if cuda else "cpu"] / max(work, 1))
+    steps = scene.time.steps
+    frames = steps // scene.time.output_every + 1
+    seconds = scene.mesh.triangle_count * steps / STEP_RATE[kind] + frames * FRAME_SECONDS
+    size = math.ceil(MIN_TASK_SECONDS[kind] / seconds)
     if cuda:
         size = max(size, math.ceil(FILL_TRIANGLES / scene.mesh.triangle_count))
-    return max(1, min(size, math.ceil(n / max(slots, 1))))
+    return max(1, min(size, math.ceil(len(plan.variants) / max(slots, 1))))
+
+
+def setup_warnings(plan: SweepPlan) -> list[str]:
+    """The setup warnings of variant 0 (its critical step from a power iteration, on the host)."""
+    scene = plan.variants[0][0]
+    omega = scene_omega_max(scene)
+    return scene_warnings(scene, stability.critical_dt(omega, scene.integrator.method))
 
 
 def plan_batches(indices: list[int], size: int) -> list[list[int]]:
@@ -184,7 +207,7 @@ def run_batch(variants: list[tuple], out_dir, device=None, usd: bool = True,
     outputs = OutputOptions(usd=usd, plot=False)
     while todo:
         _, outcome = run_stacked(todo, device, out_dir, outputs, should_stop=should_stop,
-                                 warn_first_only=True)
+                                 warn=False)
         if outcome.interrupted:
             break
         if outcome.failure is None:
@@ -307,6 +330,8 @@ def progress_of(result: FarmResult, running: int, start: float) -> Progress:
 def run_local(plan: SweepPlan, device=None, *, should_stop=None, on_progress=None) -> FarmResult:
     """Run the missing variants of ``plan`` batch after batch in this process (no Dask)."""
     plan.save()
+    for message in setup_warnings(plan):
+        log.warning(message)
     rows = finished(plan)
     todo = [i for i in range(len(plan.variants)) if i not in rows]
     size = plan.batch_size or len(todo) or 1

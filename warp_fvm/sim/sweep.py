@@ -29,13 +29,12 @@ from pathlib import Path
 
 import warp as wp
 
-from ..core import stability
 from ..core.diagnostics import SERIES_COLUMNS, Frame
 from ..core.probes import probe_at
 from ..errors import SceneError, SimulationFailure, format_value
 from ..io import checkpoint as ckpt
 from ..io.scene import Scene, load_scene
-from ..io.scene_build import builder_from_scene, resolve, scene_omega_max, scene_solver
+from ..io.scene_build import builder_from_scene, resolve, scene_solver
 from ..io.schema import parse_toml_value
 from .advice import scene_warnings
 from .loop import run_loop
@@ -212,23 +211,19 @@ def run_sweep(variants: list[tuple[Scene, list[str]]], device=None, out_dir=None
 
 def run_stacked(variants: list[tuple[int, Scene, list[str]]], device, out_dir: Path | None,
                 outputs: OutputOptions, *, use_graph: bool | None = None, should_stop=None,
-                warn_first_only: bool = False):
+                warn: bool = True):
     """Run ``(index, scene, overrides)`` variants stacked in one simulation, variant ``index``
     into ``out_dir/<name>_<index>/`` (scenes named by ``named``). Returns ``(sim, outcome)``
     (``loop.LoopOutcome``: ``failure`` holds the position in ``variants`` of the first failing
     one). Used by ``run_sweep`` and by the batches of ``farm.run_batch``.
 
-    warn_first_only: the setup warnings (``advice.scene_warnings``) of the first variant only;
-    their critical step costs a power iteration per variant (tens of ms on a 50 × 12 mesh)."""
+    warn: log the setup warnings of every variant (``advice.scene_warnings``; their critical
+    step costs a power iteration per variant, about 0.1 s on a 50 × 12 mesh)."""
     scenes = [s for _, s, _ in variants]
     sim = stacked_simulation(scenes, device, use_graph)
-    if warn_first_only:
-        omega = scene_omega_max(scenes[0])
-        checked = [(scenes[0], stability.critical_dt(omega, sim.explicit_method))]
-    else:
-        checked = [(s, sim.model.critical_dt(sim.explicit_method, variant=i))
-                   for i, s in enumerate(scenes)]
-    messages = dict.fromkeys(m for s, dt in checked for m in scene_warnings(s, dt))
+    messages = {} if not warn else dict.fromkeys(
+        m for i, s in enumerate(scenes)
+        for m in scene_warnings(s, sim.model.critical_dt(sim.explicit_method, variant=i)))
     for message in messages:
         log.warning(message)
     recorders = []

@@ -1,0 +1,195 @@
+"""Variants/s of a farmed sweep against the number of Dask workers, and the overhead per task.
+
+    python benchmarks/cluster_scaling.py [--device cpu|cuda] [--workers 1,2] [--variants 64]
+        [--cells 50x12] [--duration 0.5] [--batch-sizes 1,2,4,8,16] [--batch 8]
+        [--repeats 5] [--csv out/cluster_scaling.csv]
+
+The variants: the clamped beam under an end traction (``cantilever_traction``, float32, series.csv only,
+no USD) of --cells cells for --duration s (steps of 5e-4 s, a frame every 10), Young's moduli
+spread over 1e5..2e5 Pa. Local Dask clusters come from ``warp_fvm.sim.cluster.connect``: each
+worker is one process with one device (a CPU core, or one GPU with ``--device cuda``).
+
+1. round trip: a no-op task submitted and gathered one at a time on 1 worker (median of 100):
+   Dask's own cost per task.
+2. cost per task: one ``batch_task`` of b variants at a time on 1 worker, for each b of
+   --batch-sizes (best of --repeats, seen from the client), fitted as t(b) = c0 + c1 b:
+   c0 the fixed cost of a task (round trip, stacking and capturing the model, opening files),
+   c1 the cost of one more variant. c0 stays under 5 % of a task when c1 b >= 19 c0, i.e.
+   b >= 19 c0 / c1 variants. Done twice, with a frame every 10 and every 50 steps: the
+   difference gives the host cost of one output frame of one variant.
+3. scaling: the sweep of --variants in batches of --batch on W workers for each W of --workers
+   (clusters started and warmed up first, not timed; best of --repeats), variants/s and
+   speed-up over the first W; and the same batches one after another in this process without
+   Dask (``farm.run_local``). The client and the scheduler share the machine with the workers.
+
+Best of --repeats: the machine may be shared, and the fastest repeat is the one least disturbed.
+Prints the tables and writes one CSV (columns: part, device, workers, batch, variants, seconds,
+variants_per_second, triangle_steps_per_second, note).
+"""
+
+import argparse
+import csv
+import os
+import platform
+import shutil
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import warp as wp
+
+from warp_fvm import quiet as quiet_warp
+from warp_fvm.sim.cluster import batch_task, connect, run_on_cluster
+from warp_fvm.sim.farm import SweepPlan, auto_batch_size, run_local
+
+
+def plan(out, n, cells, duration, batch=None, every=10):
+    nx, ny = cells.split("x")
+    young = ",".join(f"{e:.6g}" for e in np.linspace(1e5, 2e5, n))
+    return SweepPlan.create("cantilever_traction", [
+        f"mesh.cells=[{nx},{ny}]", 'precision="float32"', "time.dt=5e-4",
+        f"time.duration={duration}", f"time.output_every={every}", f"material.young=[{young}]"],
+        out, usd=False, batch_size=batch)
+
+
+def noop():
+    return None
+
+
+def round_trip(farm, count=100):
+    farm.client.submit(noop, pure=False).result()
+    times = []
+    for _ in range(count):
+        t0 = time.perf_counter()
+        farm.client.submit(noop, pure=False).result()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def task_time(farm, p, b, device, repeats, tmp):
+    times, inside = [], []
+    for r in range(repeats + 1):  # the first one warms the worker up
+        out = tmp / f"b{b}_{r}"
+        payload = [(i, *p.variants[i]) for i in range(b)]
+        t0 = time.perf_counter()
+        got = farm.client.submit(batch_task, payload, str(out), device, False,
+                                 pure=False).result()
+        if r:
+            times.append(time.perf_counter() - t0)
+            inside.append(got["seconds"])
+        assert "error" not in got and len(got["rows"]) == b, got.get("error")
+        assert all(r["status"] == "done" for r in got["rows"]), got["rows"][0]["reason"]
+        shutil.rmtree(out)
+    return min(times), inside[times.index(min(times))]
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--workers", default="1,2")
+    ap.add_argument("--variants", type=int, default=64)
+    ap.add_argument("--cells", default="50x12")
+    ap.add_argument("--duration", type=float, default=0.5)
+    ap.add_argument("--batch-sizes", default="1,2,4,8,16")
+    ap.add_argument("--batch", type=int, default=8)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--csv", type=Path, default=Path("out/cluster_scaling.csv"))
+    a = ap.parse_args()
+    quiet_warp()
+    wp.init()
+    cuda = a.device.startswith("cuda")
+    kind = "cuda" if cuda else "cpu"
+    dev = wp.get_device("cuda:0" if cuda else "cpu")
+    tmp = Path(tempfile.mkdtemp(prefix="cluster_scaling_"))
+    p = plan(tmp / "plan", a.variants, a.cells, a.duration)
+    scene = p.variants[0][0]
+    work = scene.mesh.triangle_count * scene.time.steps  # triangle-steps of one variant
+    print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    print(f"{kind} ({dev.name}; {os.cpu_count()} cores, {platform.processor() or 'cpu'}), "
+          f"{a.variants} variants of {a.cells} cells ({scene.mesh.triangle_count} triangles), "
+          f"{scene.time.steps} steps: {work:.3g} triangle-steps each, series.csv only")
+    rows = []
+
+    def row(part, workers, batch, n, seconds, note=""):
+        rows.append(dict(part=part, device=f"{kind}:{dev.name}", workers=workers, batch=batch,
+                         variants=n, seconds=seconds, variants_per_second=n / seconds,
+                         triangle_steps_per_second=n * work / seconds, note=note))
+
+    with connect(workers=1, cuda=cuda) as farm:
+        rt = round_trip(farm)
+        row("round_trip", 1, 0, 1, rt, "no-op task, one at a time")
+        print(f"\n1. round trip of a no-op task (1 worker): {rt * 1e3:.2f} ms")
+        sizes = [int(s) for s in a.batch_sizes.split(",")]
+        fits = {}
+        for every in (10, 50):  # a frame every 10 steps, every 50
+            frames = scene.time.steps // every + 1
+            q = plan(tmp / f"plan{every}", max(sizes), a.cells, a.duration, every=every)
+            print(f"\n2. one batch_task at a time on 1 worker, {frames} frames a variant "
+                  f"(best of {a.repeats})")
+            print(f"{'b':>5} {'client s':>10} {'in task s':>10} {'s/variant':>10}")
+            t = []
+            for b in sizes:
+                seconds, inside = task_time(farm, q, b, kind, a.repeats, tmp)
+                t.append(seconds)
+                row("task", 1, b, b, seconds, f"{frames} frames; in task {inside:.6g} s")
+                print(f"{b:>5} {seconds:>10.4f} {inside:>10.4f} {seconds / b:>10.4f}")
+            c1, c0 = np.polyfit(sizes, t, 1)
+            fits[frames] = (c0, c1)
+            bmin = 19 * c0 / c1 if c1 > 0 else float("inf")
+            print(f"fit t(b) = c0 + c1 b: c0 = {c0 * 1e3:.1f} ms per task, c1 = {c1 * 1e3:.2f} "
+                  f"ms per variant; c0 < 5 % of a task for b >= 19 c0/c1 = {bmin:.1f} variants "
+                  f"(tasks of >= {19 * c0:.2f} s)")
+            row("fit", 1, 0, 0, float("nan"), f"{frames} frames; c0={c0:.6g} s, "
+                f"c1={c1:.6g} s/variant, b_min={bmin:.4g}")
+    (f_many, (_, c1_many)), (f_few, (_, c1_few)) = sorted(fits.items(), reverse=True)
+    per_frame = (c1_many - c1_few) / (f_many - f_few)
+    stepping = c1_few - f_few * per_frame
+    print(f"host cost of one output frame of one variant: {per_frame * 1e3:.3f} ms "
+          f"(diagnostics, checks, its series.csv row); the rest of c1: {stepping * 1e3:.2f} ms "
+          f"a variant = {work / max(stepping, 1e-12):.3g} triangle-steps/s")
+    row("fit", 1, 0, 0, float("nan"), f"per_frame={per_frame:.6g} s per variant-frame, "
+        f"per_variant_without_frames={stepping:.6g} s")
+
+    print(f"\n3. {a.variants} variants in batches of {a.batch} (best of {a.repeats}; the "
+          f"auto batch size of this sweep would be "
+          f"{auto_batch_size(plan(tmp / 'auto', a.variants, a.cells, a.duration), 1, cuda)} "
+          f"on one slot)")
+    print(f"{'workers':>8} {'seconds':>8} {'variants/s':>11} {'tri-steps/s':>12} {'speed-up':>9}")
+
+    def timed(run):
+        times = []
+        for r in range(a.repeats):
+            t0 = time.perf_counter()
+            result = run(plan(tmp / f"run{r}", a.variants, a.cells, a.duration, a.batch))
+            times.append(time.perf_counter() - t0)
+            assert result.count("done") == a.variants, [f["reason"] for f in result.failures]
+            shutil.rmtree(tmp / f"run{r}")
+        return min(times)
+
+    local = timed(lambda p: run_local(p, dev))
+    row("scaling", 0, a.batch, a.variants, local, "in this process, no Dask")
+    print(f"{'no Dask':>8} {local:>8.3f} {a.variants / local:>11.3g} "
+          f"{a.variants * work / local:>12.3g}")
+    base = None
+    for w in (int(s) for s in a.workers.split(",")):
+        with connect(workers=w, cuda=cuda) as farm:
+            run_on_cluster(plan(tmp / f"warm{w}", 2 * w, a.cells, 0.01, 1), farm, kind)
+            seconds = timed(lambda p: run_on_cluster(p, farm, kind))
+        base = base or seconds  # the first --workers entry (1 by default)
+        row("scaling", w, a.batch, a.variants, seconds)
+        print(f"{w:>8} {seconds:>8.3f} {a.variants / seconds:>11.3g} "
+              f"{a.variants * work / seconds:>12.3g} {base / seconds:>8.2f}x")
+    shutil.rmtree(tmp)
+    a.csv.parent.mkdir(parents=True, exist_ok=True)
+    with open(a.csv, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    print(f"\nwrote {a.csv}")
+
+
+if __name__ == "__main__":
+    main()
