@@ -18,7 +18,7 @@ from conftest import ROOT, SCENES
 from warp_fvm import load_scene
 from warp_fvm.cli import main
 from warp_fvm.cli.run import FarmProgress
-from warp_fvm.sim.farm import Progress, SweepPlan, run_local
+from warp_fvm.sim.farm import Progress, SweepPlan, auto_batch_size
 from warp_fvm.sim.runner import OutputOptions, run_scene
 
 pytest.importorskip("distributed")
@@ -211,6 +211,28 @@ def test_local_batches_without_dask(tmp_path, singles):
     for i in range(64):
         assert series(out, i) == singles[i], f"variant {i}"
     assert [r["status"] for r in table(out)] == ["done"] * 64
+
+
+def test_setup_warning_once_and_unstable_variants_fail_alone(tmp_path, capsys):
+    code = cli(tmp_path / "o", TRACTION, "--set", "time.dt=6e-3", "--set", "time.duration=0.3",
+               "--set", "material.young=[1e5,2e5,3e5]", "--batch-size", "3")
+    assert code == 3
+    err = capsys.readouterr().err.splitlines()
+    warnings = [line for line in err if line.startswith("warning:")]
+    assert len(warnings) == 1 and "exceeds the predicted critical step" in warnings[0]
+    assert len([line for line in err if line.startswith("error:")]) == 3
+    assert [r["status"] for r in table(tmp_path / "o")] == ["failed"] * 3
+
+
+def test_auto_batch_size(tmp_path):
+    plan = SweepPlan.create(TRACTION, SWEEP, tmp_path)  # 64 small, short variants
+    assert auto_batch_size(plan, slots=2) == 32  # an equal share of the slots at most
+    assert auto_batch_size(plan, slots=64) == 1
+    assert auto_batch_size(plan, slots=2, cuda=True) == 32
+    big = SweepPlan.create(TRACTION, ["time.duration=20", "mesh.cells=[200,50]",
+                                      "material.young=[1e5,2e5]"], tmp_path)
+    assert auto_batch_size(big, slots=1) == 1  # 20000 triangles x 20000 steps fill a task
+    assert auto_batch_size(big, slots=1, cuda=True) == 2  # but not a GPU
 
 
 @pytest.mark.parametrize("args, flag", [
