@@ -22,6 +22,8 @@ worker is one process with one device (a CPU core, or one GPU with ``--device cu
    speed-up over the first W; and the same batches one after another in this process without
    Dask (``farm.run_local``). The client and the scheduler share the machine with the workers.
 
+0. per variant: the client's expansion time and pickled size, and the bytes of its folder.
+
 Best of --repeats: the machine may be shared, and the fastest repeat is the one least disturbed.
 Prints the tables and writes one CSV (columns: part, device, workers, batch, variants, seconds,
 variants_per_second, triangle_steps_per_second, note).
@@ -37,6 +39,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import cloudpickle
 import numpy as np
 import warp as wp
 
@@ -85,6 +88,28 @@ def task_time(farm, p, b, device, repeats, tmp):
     return min(times), inside[times.index(min(times))]
 
 
+def folder_bytes(path):
+    return sum(f.stat().st_size for f in Path(path).rglob("*") if f.is_file())
+
+
+def print_client_costs(a, tmp, work):
+    """0. what one variant costs the client and the disk: expansion (parse, mesh, checks),
+    its pickled (index, scene, overrides) in a task, and its folder (series only; with USD)."""
+    t0 = time.perf_counter()
+    p = plan(tmp / "costs", a.variants, a.cells, a.duration, a.variants)
+    expand = (time.perf_counter() - t0) / a.variants
+    pickled = len(cloudpickle.dumps([(i, *v) for i, v in enumerate(p.variants)])) / a.variants
+    run_local(p, "cpu" if not a.device.startswith("cuda") else "cuda:0")
+    series_only = folder_bytes(p.folder(0))
+    p.usd, p.out_dir = True, tmp / "costs_usd"
+    p.variants = p.variants[:1]
+    run_local(p, "cpu" if not a.device.startswith("cuda") else "cuda:0")
+    with_usd = folder_bytes(p.folder(0))
+    print(f"\n0. per variant, on the client: expansion {expand * 1e3:.2f} ms, "
+          f"{pickled / 1e3:.1f} kB pickled in its task; on disk: {series_only / 1e3:.1f} kB "
+          f"(series.csv, run.json, result.json), {with_usd / 1e3:.1f} kB with its USD stage")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawTextHelpFormatter)
@@ -112,6 +137,7 @@ def main():
           f"{a.variants} variants of {a.cells} cells ({scene.mesh.triangle_count} triangles), "
           f"{scene.time.steps} steps: {work:.3g} triangle-steps each, series.csv only")
     rows = []
+    print_client_costs(a, tmp, work)
 
     def row(part, workers, batch, n, seconds, note=""):
         rows.append(dict(part=part, device=f"{kind}:{dev.name}", workers=workers, batch=batch,

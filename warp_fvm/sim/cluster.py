@@ -118,10 +118,12 @@ def _device(device: str):
         return
     with _LOCK:
         if _SLOTS is None:
+            import warp as wp
             from distributed import get_worker
 
             _SLOTS = queue.Queue()
-            for k in range(get_worker().state.nthreads):
+            for k in range(max(1, min(get_worker().state.nthreads,
+                                      wp.get_cuda_device_count()))):
                 _SLOTS.put(k)
     k = _SLOTS.get()
     try:
