@@ -242,6 +242,7 @@ def test_auto_batch_size(tmp_path):
     (["cantilever_traction", "--workers", "2", "--gpus-per-worker", "2"], "--gpus-per-worker"),
     (["cantilever_traction", "--batch-size", "2", "--one-by-one"], "--one-by-one"),
     (["--workers", "2"], "SCENE"),
+    (["cantilever_traction", "--workers", "2", "--device", "cuda:1"], "--device"),
 ])
 def test_farm_flag_errors_exit_2(tmp_path, capsys, args, flag):
     assert main(["sweep", *args, "--out", str(tmp_path / "o")]) == 2

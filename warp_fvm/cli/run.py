@@ -113,9 +113,10 @@ def add_parsers(sub) -> None:
                       help="with --device cuda: GPUs per worker, one batch on each at once "
                            "(default: 1)")
     farm.add_argument("--batch-size", type=int, default=None, metavar="B",
-                      help="variants per batch (default: enough work per task that its fixed "
-                           "cost stays under 5 %%, at most what fills a GPU; docs/scaling.md); "
-                           "without --workers/--cluster the batches run here one after another")
+                      help="variants per batch (default: a task long enough that its fixed "
+                           "cost stays under 5 %%, at least 3e5 triangles on a GPU, at most an "
+                           "equal share of the workers; docs/scaling.md); without "
+                           "--workers/--cluster the batches run here one after another")
     farm.add_argument("--retries", type=int, default=2, metavar="R",
                       help="tries again of a batch that raised or lost its worker (default: 2)")
     farm.add_argument("--resume", type=Path, default=None, metavar="DIR",
@@ -211,9 +212,9 @@ def _check_farm_flags(args) -> None:
         raise SceneError("give a scene file or name (or --resume DIR)", "SCENE")
     if args.gpus_per_worker != 1 and not args.device.startswith("cuda"):
         raise SceneError("needs --device cuda", "--gpus-per-worker", None, args.gpus_per_worker)
-    if args.cluster and args.device not in ("cpu", "cuda"):
-        raise SceneError("give cpu or cuda with --cluster: each worker uses its own GPUs",
-                         "--device", None, args.device)
+    if (args.cluster or args.workers) and args.device not in ("cpu", "cuda"):
+        raise SceneError("give cpu or cuda with --workers/--cluster: each worker uses its own "
+                         "GPUs", "--device", None, args.device)
 
 
 def _farmed_sweep(args) -> int:
