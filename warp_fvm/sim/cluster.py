@@ -69,9 +69,10 @@ class Farm:
 
 
 def connect(address: str | None = None, workers: int | None = None, *,
-            gpus_per_worker: int = 1, cuda: bool = False, timeout: float = 120.0) -> Farm:
-    """A ``Farm`` on the scheduler at ``address`` (a ``tcp://`` address or a scheduler file), or
-    on a new local cluster of ``workers`` processes; ``cuda``: worker k sees GPUs
+            gpus_per_worker: int = 1, cuda: bool = False, timeout: float = 30.0) -> Farm:
+    """A ``Farm`` on the scheduler at ``address`` (a ``tcp://`` address or a scheduler file;
+    SceneError if it does not answer within ``timeout`` [s]), or on a new local cluster of
+    ``workers`` processes (waited for up to 4 × ``timeout``); ``cuda``: worker k sees GPUs
     k·g … k·g + g − 1 (g = ``gpus_per_worker``) and runs g tasks at once, one per GPU."""
     distributed = _import_distributed()
     import dask
@@ -99,7 +100,7 @@ def connect(address: str | None = None, workers: int | None = None, *,
             workers=specs, silence_logs=logging.ERROR,
             scheduler={"cls": distributed.Scheduler, "options": {"dashboard_address": None}})
     client = distributed.Client(cluster)
-    client.wait_for_workers(workers, timeout=timeout)
+    client.wait_for_workers(workers, timeout=4 * timeout)
     return Farm(client, cluster)
 
 
