@@ -11,11 +11,11 @@ worker is one process with one device (a CPU core, or one GPU with ``--device cu
 
 1. round trip: a no-op task submitted and gathered one at a time on 1 worker (median of 100):
    Dask's own cost per task.
-2. cost per task: one ``batch_task`` of b variants at a time on 1 worker, for each b of
-   --batch-sizes (best of --repeats, seen from the client), fitted as t(b) = c0 + c1 b:
-   c0 the fixed cost of a task (round trip, stacking and capturing the model, opening files),
-   c1 the cost of one more variant. c0 stays under 5 % of a task when c1 b >= 19 c0, i.e.
-   b >= 19 c0 / c1 variants. Done twice, with a frame every 10 and every 50 steps: the
+2. cost per task, seen from the client (best of --repeats), one task at a time on 1 worker:
+   c0, the fixed cost of a task (round trip, stacking and capturing the model, opening
+   files), is the time of a task of one variant of one step; then t(b) for a batch of b
+   variants for each b of --batch-sizes, and c1 = (t(b) - c0) / b at the largest b. c0 stays
+   under 5 % of a task when c1 b >= 19 c0. Done with a frame every 10 and every 50 steps: the
    difference gives the host cost of one output frame of one variant.
 3. scaling: the sweep of --variants in batches of --batch on W workers for each W of --workers
    (clusters started and warmed up first, not timed; best of --repeats), variants/s and
@@ -148,36 +148,38 @@ def main():
         rt = round_trip(farm)
         row("round_trip", 1, 0, 1, rt, "no-op task, one at a time")
         print(f"\n1. round trip of a no-op task (1 worker): {rt * 1e3:.2f} ms")
+        c0, _ = task_time(farm, plan(tmp / "one_step", 1, a.cells, 5e-4, every=1), 1, kind,
+                          a.repeats, tmp)
+        row("fixed", 1, 1, 1, c0, "a task of one variant, one step")
+        print(f"\n2. fixed cost of a task: one variant of one step: c0 = {c0 * 1e3:.1f} ms "
+              f"(round trip, stacking, graph capture, files)")
         sizes = [int(s) for s in a.batch_sizes.split(",")]
-        fits = {}
+        per = {}
         for every in (10, 50):  # a frame every 10 steps, every 50
             frames = scene.time.steps // every + 1
             q = plan(tmp / f"plan{every}", max(sizes), a.cells, a.duration, every=every)
-            print(f"\n2. one batch_task at a time on 1 worker, {frames} frames a variant "
+            print(f"\n   one batch_task at a time on 1 worker, {frames} frames a variant "
                   f"(best of {a.repeats})")
-            print(f"{'b':>5} {'client s':>10} {'in task s':>10} {'s/variant':>10}")
-            t = []
+            print(f"{'b':>8} {'client s':>10} {'in task s':>10} {'(t - c0)/b':>11}")
             for b in sizes:
                 seconds, inside = task_time(farm, q, b, kind, a.repeats, tmp)
-                t.append(seconds)
+                per[frames, b] = (seconds - c0) / b
                 row("task", 1, b, b, seconds, f"{frames} frames; in task {inside:.6g} s")
-                print(f"{b:>5} {seconds:>10.4f} {inside:>10.4f} {seconds / b:>10.4f}")
-            c1, c0 = np.polyfit(sizes, t, 1)
-            fits[frames] = (c0, c1)
-            bmin = 19 * c0 / c1 if c1 > 0 else float("inf")
-            print(f"fit t(b) = c0 + c1 b: c0 = {c0 * 1e3:.1f} ms per task, c1 = {c1 * 1e3:.2f} "
-                  f"ms per variant; c0 < 5 % of a task for b >= 19 c0/c1 = {bmin:.1f} variants "
-                  f"(tasks of >= {19 * c0:.2f} s)")
-            row("fit", 1, 0, 0, float("nan"), f"{frames} frames; c0={c0:.6g} s, "
-                f"c1={c1:.6g} s/variant, b_min={bmin:.4g}")
-    (f_many, (_, c1_many)), (f_few, (_, c1_few)) = sorted(fits.items(), reverse=True)
-    per_frame = (c1_many - c1_few) / (f_many - f_few)
-    stepping = c1_few - f_few * per_frame
-    print(f"host cost of one output frame of one variant: {per_frame * 1e3:.3f} ms "
-          f"(diagnostics, checks, its series.csv row); the rest of c1: {stepping * 1e3:.2f} ms "
-          f"a variant = {work / max(stepping, 1e-12):.3g} triangle-steps/s")
-    row("fit", 1, 0, 0, float("nan"), f"per_frame={per_frame:.6g} s per variant-frame, "
-        f"per_variant_without_frames={stepping:.6g} s")
+                print(f"{b:>8} {seconds:>10.4f} {inside:>10.4f} {per[frames, b]:>11.4f}")
+    frames_10, frames_50, big = scene.time.steps // 10 + 1, scene.time.steps // 50 + 1, max(sizes)
+    c1 = per[frames_10, big]
+    per_frame = (per[frames_10, big] - per[frames_50, big]) / (frames_10 - frames_50)
+    stepping = c1 - frames_10 * per_frame
+    bmin = 19 * c0 / c1
+    print(f"\n   c1 = {c1 * 1e3:.2f} ms per variant at b = {big} with {frames_10} frames, of "
+          f"which {per_frame * 1e3:.3f} ms per frame (host: diagnostics, checks, its series "
+          f"row) and {stepping * 1e3:.2f} ms the rest ({work / max(stepping, 1e-12):.3g} "
+          f"triangle-steps/s)")
+    print(f"   c0 < 5 % of a task when c1 b >= 19 c0: b >= {bmin:.1f} variants here, a task of "
+          f">= {19 * c0:.2f} s")
+    row("fit", 1, big, 0, float("nan"), f"c0={c0:.6g} s, c1={c1:.6g} s/variant, "
+        f"per_frame={per_frame:.6g} s, rest={stepping:.6g} s, b_min={bmin:.4g}, "
+        f"min_task={19 * c0:.4g} s")
 
     print(f"\n3. {a.variants} variants in batches of {a.batch} (best of {a.repeats}; the "
           f"auto batch size of this sweep would be "
