@@ -10,7 +10,7 @@ spread over 1e5..2e5 Pa. Local Dask clusters come from ``warp_fvm.sim.cluster.co
 worker is one process with one device (a CPU core, or one GPU with ``--device cuda``).
 
 1. round trip: a no-op task submitted and gathered one at a time on 1 worker (median of 100):
-   Dask's own cost per task.
+   Dask's own cost per task; and 1000 no-op tasks submitted at once: the scheduler's rate.
 2. cost per task, seen from the client (best of --repeats), one task at a time on 1 worker:
    c0, the fixed cost of a task (round trip, stacking and capturing the model, opening
    files), is the time of a task of one variant of one step; then t(b) for a batch of b
@@ -23,6 +23,7 @@ worker is one process with one device (a CPU core, or one GPU with ``--device cu
    Dask (``farm.run_local``). The client and the scheduler share the machine with the workers.
 
 0. per variant: the client's expansion time and pickled size, and the bytes of its folder.
+4. where the host time of a batch goes (cProfile, one batch of 16 in this process).
 
 Best of --repeats: the machine may be shared, and the fastest repeat is the one least disturbed.
 Prints the tables and writes one CSV (columns: part, device, workers, batch, variants, seconds,
@@ -69,6 +70,40 @@ def round_trip(farm, count=100):
         farm.client.submit(noop, pure=False).result()
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
+
+
+def throughput(farm, count=1000):
+    """No-op tasks per second, all submitted at once (the scheduler's rate here)."""
+    farm.client.gather([farm.client.submit(noop, pure=False) for _ in range(50)])
+    t0 = time.perf_counter()
+    farm.client.gather([farm.client.submit(noop, pure=False) for _ in range(count)])
+    return count / (time.perf_counter() - t0)
+
+
+def host_profile(p, b, device):
+    """Shares of one batch's time in this process (cProfile): Frame.row, the checks, stepping."""
+    import cProfile
+    import pstats
+
+    from warp_fvm.sim.farm import run_batch
+
+    batch = [(i, *p.variants[i]) for i in range(b)]
+    run_batch(batch, p.out_dir / "warm", device, False)
+    prof = cProfile.Profile()
+    prof.enable()
+    run_batch(batch, p.out_dir / "profiled", device, False)
+    prof.disable()
+    stats = pstats.Stats(prof).stats
+    total = max(ct for (_, _, name), (_, _, _, ct, _) in stats.items() if name == "run_batch")
+
+    def share(fn, name):
+        return sum(ct for (f, _, n), (_, _, _, ct, _) in stats.items()
+                   if n == name and f.endswith(fn)) / total
+
+    return total, {"Frame.row (dataclasses.asdict)": share("diagnostics.py", "row"),
+                   "Simulation.check": share("simulation.py", "check"),
+                   "Simulation.step": share("simulation.py", "step"),
+                   "Simulation.frames": share("simulation.py", "frames")}
 
 
 def task_time(farm, p, b, device, repeats, tmp):
@@ -147,7 +182,10 @@ def main():
     with connect(workers=1, cuda=cuda) as farm:
         rt = round_trip(farm)
         row("round_trip", 1, 0, 1, rt, "no-op task, one at a time")
-        print(f"\n1. round trip of a no-op task (1 worker): {rt * 1e3:.2f} ms")
+        rate = throughput(farm)
+        row("throughput", 1, 0, 1000, 1000 / rate, "1000 no-op tasks submitted at once")
+        print(f"\n1. round trip of a no-op task (1 worker): {rt * 1e3:.2f} ms; 1000 submitted "
+              f"at once: {rate:.0f} tasks/s")
         c0, _ = task_time(farm, plan(tmp / "one_step", 1, a.cells, 5e-4, every=1), 1, kind,
                           a.repeats, tmp)
         row("fixed", 1, 1, 1, c0, "a task of one variant, one step")
@@ -210,6 +248,11 @@ def main():
         row("scaling", w, a.batch, a.variants, seconds)
         print(f"{w:>8} {seconds:>8.3f} {a.variants / seconds:>11.3g} "
               f"{a.variants * work / seconds:>12.3g} {base / seconds:>8.2f}x")
+    total, shares = host_profile(plan(tmp / "profile", 16, a.cells, a.duration), 16, dev)
+    print(f"\n4. one batch of 16 in this process under cProfile: {total:.3f} s; cumulative "
+          f"shares (a call includes what it calls): "
+          + ", ".join(f"{k} {v:.0%}" for k, v in shares.items()))
+    row("profile", 0, 16, 16, total, "; ".join(f"{k}={v:.3f}" for k, v in shares.items()))
     shutil.rmtree(tmp)
     a.csv.parent.mkdir(parents=True, exist_ok=True)
     with open(a.csv, "w", newline="") as f:
