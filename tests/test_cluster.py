@@ -224,6 +224,17 @@ def test_setup_warning_once_and_unstable_variants_fail_alone(tmp_path, capsys):
     assert [r["status"] for r in table(tmp_path / "o")] == ["failed"] * 3
 
 
+def test_same_sweep_again_runs_nothing_another_is_refused(tmp_path, capsys):
+    args = [TRACTION, "--set", "time.duration=0.02", "--set", "material.young=[1e5,2e5]",
+            "--batch-size", "1"]
+    assert cli(tmp_path / "o", *args) == 0
+    assert main(["sweep", *args, "--out", str(tmp_path / "o"), "--no-usd"]) == 0
+    assert " 0 run in " in capsys.readouterr().out
+    assert cli(tmp_path / "o", *args, "--set", "material.poisson=0.4") == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "holds another sweep" in err[0]
+
+
 def test_auto_batch_size(tmp_path):
     plan = SweepPlan.create(TRACTION, SWEEP, tmp_path)  # 64 small, short variants
     assert auto_batch_size(plan, slots=2) == 32  # an equal share of the slots at most

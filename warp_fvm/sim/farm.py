@@ -101,10 +101,20 @@ class SweepPlan:
         return self.out_dir / self.variants[i][0].name
 
     def save(self) -> None:
-        self.out_dir.mkdir(parents=True, exist_ok=True)
+        """Write ``sweep.json``; SceneError if ``out_dir`` holds another sweep's (the same
+        sweep again only runs what is missing, as ``--resume`` does)."""
         info = {"scene": self.source, "scene_sha256": _sha256(self.source),
                 "overrides": self.overrides, "variants": len(self.variants), "usd": self.usd,
                 "batch_size": self.batch_size}
+        try:
+            old = json.loads((self.out_dir / PLAN_FILE).read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            old = None
+        same = ("scene", "scene_sha256", "overrides", "variants", "usd")
+        if old is not None and any(old.get(k) != info[k] for k in same):
+            raise SceneError("holds another sweep (its sweep.json differs): give another --out, "
+                             "or --resume it", str(self.out_dir))
+        self.out_dir.mkdir(parents=True, exist_ok=True)
         tmp = self.out_dir / f".{PLAN_FILE}.partial"
         tmp.write_text(json.dumps(info, indent=1), encoding="utf-8")
         os.replace(tmp, self.out_dir / PLAN_FILE)
