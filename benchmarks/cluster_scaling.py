@@ -18,9 +18,10 @@ worker is one process with one device (a CPU core, or one GPU with ``--device cu
    under 5 % of a task when c1 b >= 19 c0. Done with a frame every 10 and every 50 steps: the
    difference gives the host cost of one output frame of one variant.
 3. scaling: the sweep of --variants in batches of --batch on W workers for each W of --workers
-   (clusters started and warmed up first, not timed; best of --repeats), variants/s and
-   speed-up over the first W; and the same batches one after another in this process without
-   Dask (``farm.run_local``). The client and the scheduler share the machine with the workers.
+   (clusters started and warmed up first, not timed; the configurations take turns, best of
+   --repeats), variants/s and speed-up over the first W; and the same batches one after
+   another in this process without Dask (``farm.run_local``). The client and the scheduler
+   share the machine with the workers.
 
 0. per variant: the client's expansion time and pickled size, and the bytes of its folder.
 4. where the host time of a batch goes (cProfile, one batch of 16 in this process).
@@ -32,6 +33,7 @@ variants_per_second, triangle_steps_per_second, note).
 
 import argparse
 import csv
+import logging
 import os
 import platform
 import shutil
@@ -158,6 +160,7 @@ def main():
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--csv", type=Path, default=Path("out/cluster_scaling.csv"))
     a = ap.parse_args()
+    logging.getLogger("distributed").setLevel(logging.ERROR)
     quiet_warp()
     wp.init()
     cuda = a.device.startswith("cuda")
@@ -225,29 +228,30 @@ def main():
           f"on one slot)")
     print(f"{'workers':>8} {'seconds':>8} {'variants/s':>11} {'tri-steps/s':>12} {'speed-up':>9}")
 
-    def timed(run):
-        times = []
-        for r in range(a.repeats):
+    counts = [int(s) for s in a.workers.split(",")]
+    farms = {w: connect(workers=w, cuda=cuda) for w in counts}  # all started, idle until used
+    runs = {0: lambda p: run_local(p, dev)}
+    for w, farm in farms.items():
+        run_on_cluster(plan(tmp / f"warm{w}", 2 * w, a.cells, 0.01, 1), farm, kind)
+        runs[w] = lambda p, farm=farm: run_on_cluster(p, farm, kind)
+    times = {w: [] for w in runs}
+    for r in range(a.repeats):  # the configurations take turns: each sees the same load
+        for w, run in runs.items():
             t0 = time.perf_counter()
-            result = run(plan(tmp / f"run{r}", a.variants, a.cells, a.duration, a.batch))
-            times.append(time.perf_counter() - t0)
+            result = run(plan(tmp / f"run{w}_{r}", a.variants, a.cells, a.duration, a.batch))
+            times[w].append(time.perf_counter() - t0)
             assert result.count("done") == a.variants, [f["reason"] for f in result.failures]
-            shutil.rmtree(tmp / f"run{r}")
-        return min(times)
-
-    local = timed(lambda p: run_local(p, dev))
-    row("scaling", 0, a.batch, a.variants, local, "in this process, no Dask")
-    print(f"{'no Dask':>8} {local:>8.3f} {a.variants / local:>11.3g} "
-          f"{a.variants * work / local:>12.3g}")
-    base = None
-    for w in (int(s) for s in a.workers.split(",")):
-        with connect(workers=w, cuda=cuda) as farm:
-            run_on_cluster(plan(tmp / f"warm{w}", 2 * w, a.cells, 0.01, 1), farm, kind)
-            seconds = timed(lambda p: run_on_cluster(p, farm, kind))
-        base = base or seconds  # the first --workers entry (1 by default)
-        row("scaling", w, a.batch, a.variants, seconds)
-        print(f"{w:>8} {seconds:>8.3f} {a.variants / seconds:>11.3g} "
-              f"{a.variants * work / seconds:>12.3g} {base / seconds:>8.2f}x")
+            shutil.rmtree(tmp / f"run{w}_{r}")
+    for farm in reversed(list(farms.values())):  # last in, first out: log levels restored
+        farm.close()
+    base = min(times[counts[0]])
+    for w, ts in times.items():
+        seconds = min(ts)
+        row("scaling", w, a.batch, a.variants, seconds,
+            "in this process, no Dask" if w == 0 else f"median {statistics.median(ts):.4g} s")
+        print(f"{w or 'no Dask':>8} {seconds:>8.3f} {a.variants / seconds:>11.3g} "
+              f"{a.variants * work / seconds:>12.3g} "
+              f"{'' if w == 0 else f'{base / seconds:>8.2f}x'}")
     total, shares = host_profile(plan(tmp / "profile", 16, a.cells, a.duration), 16, dev)
     print(f"\n4. one batch of 16 in this process under cProfile: {total:.3f} s; cumulative "
           f"shares (a call includes what it calls): "

@@ -98,7 +98,8 @@ def connect(address: str | None = None, workers: int | None = None, *,
                           "distributed.scheduler.worker-saturation": 1.0}):
         cluster = distributed.SpecCluster(
             workers=specs, silence_logs=logging.ERROR,
-            scheduler={"cls": distributed.Scheduler, "options": {"dashboard_address": None}})
+            scheduler={"cls": distributed.Scheduler,
+                       "options": {"dashboard": False, "dashboard_address": ":0"}})
     client = distributed.Client(cluster)
     client.wait_for_workers(workers, timeout=4 * timeout)
     return Farm(client, cluster)
