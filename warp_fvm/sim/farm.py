@@ -53,13 +53,14 @@ FINAL = ("done", "failed")  # statuses that a resume keeps
 
 # Batch size rule (docs/scaling.md; constants from benchmarks/cluster_scaling.py on the 2-core
 # development CPU, benchmarks/results/cluster_scaling_cpu_dev2core.txt). A task has a fixed cost
-# c0 (Dask round trip, stacking and capturing the model, opening files: ~0.07 s there); it stays
-# under 5 % when the task lasts at least 19 c0 (MIN_TASK_SECONDS). A variant costs about its
-# triangle-steps / STEP_RATE plus FRAME_SECONDS per output frame (diagnostics, checks, its
-# series row, on the host). The CUDA values are estimates, not measured here (no GPU was lent):
-# c0 assumed 0.2 s, the step rate that of a stacked batch on the H100 (sweep_rate_h100.txt), and
-# a batch need not hold more than FILL_TRIANGLES triangles to fill one GPU.
-MIN_TASK_SECONDS = {"cpu": 1.4, "cuda": 4.0}  # [s]
+# c0 (Dask round trip, stacking and capturing the model, opening files: 19-36 ms there); it stays
+# under 5 % when the task lasts at least 19 c0 (MIN_TASK_SECONDS, from the highest c0 seen). A
+# variant costs about its triangle-steps / STEP_RATE plus FRAME_SECONDS per output frame
+# (diagnostics, checks, its series row, on the host; 0.15-0.27 ms measured). The CUDA values are
+# estimates, no GPU run was made for them: c0 assumed 0.2 s, the step rate that of a stacked
+# batch on the H100 (sweep_rate_h100.txt), and a batch need not hold more than FILL_TRIANGLES
+# triangles to fill one GPU.
+MIN_TASK_SECONDS = {"cpu": 0.7, "cuda": 4.0}  # [s]
 STEP_RATE = {"cpu": 6.0e7, "cuda": 1.0e10}  # [triangle-steps/s]
 FRAME_SECONDS = 2.0e-4  # [s] per output frame of one variant (host)
 FILL_TRIANGLES = 3.0e5
