@@ -15,7 +15,9 @@ the time step and output cadence, precision, integrator, material model, gravity
 material parameters, mesh, fixed sides, tractions, initial condition and probe may differ. Only
 ``symplectic_euler`` with atomic assembly is batched. Failure policy: every variant is written
 at each frame, then each is checked; the first failing variant stops the whole batch (exit 3,
-naming the variant), with every frame up to the failure written for all variants.
+naming the variant), with every frame up to the failure written for all variants. Farmed sweeps
+(``farm.py``, ``cluster.py``: batches as Dask tasks) run batches through ``run_stacked`` and
+isolate a failing variant instead.
 """
 
 from __future__ import annotations
