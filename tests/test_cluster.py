@@ -16,6 +16,7 @@ import pytest
 
 from conftest import ROOT, SCENES
 from warp_fvm import load_scene
+from warp_fvm.core.diagnostics import SERIES_COLUMNS
 from warp_fvm.cli import main
 from warp_fvm.cli.run import FarmProgress
 from warp_fvm.sim.farm import Progress, SweepPlan, auto_batch_size
@@ -70,6 +71,9 @@ def test_64_variants_on_2_workers_equal_single_runs(tmp_path, farm, singles):
     rows = table(out)
     assert [int(r["variant"]) for r in rows] == list(range(64))
     assert all(r["status"] == "done" and r["failed"] == "0" and r["step"] == "50" for r in rows)
+    for r in rows:  # sweep.csv holds each variant's last frame as its series.csv writes it
+        last = singles[int(r["variant"])].splitlines()[-1]
+        assert ",".join(r[c] for c in SERIES_COLUMNS) == last
     info = json.loads((out / "cantilever_traction_9" / "run.json").read_text())
     assert info["options"]["sweep"]["index"] == 9
     assert json.loads((out / "sweep.json").read_text())["variants"] == 64
