@@ -174,20 +174,22 @@ def test_interrupted_client_keeps_what_ended_and_resume_runs_the_rest(tmp_path, 
 
 
 def test_sigint_to_the_cli_keeps_what_ended_and_resume_finishes(tmp_path, farm, singles):
-    # the real command with its own local cluster (--workers 2), stopped by SIGINT mid-sweep
+    # the real command with its own local cluster (--workers 2), stopped by SIGINT mid-sweep;
+    # the workers ignore it, the client stops the sweep
     out = tmp_path / "sweep"
     proc = subprocess.Popen([sys.executable, "-m", "warp_fvm", "sweep", TRACTION,
                              *sum((["--set", o] for o in SWEEP), []), "--workers", "2",
                              "--batch-size", "1", "--no-usd", "--quiet", "--out", str(out)],
-                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and proc.poll() is None and not (
             (out / "sweep.csv").exists() and len(table(out)) >= 2):
         time.sleep(0.05)
-    proc.send_signal(signal.SIGINT)
+    os.killpg(proc.pid, signal.SIGINT)  # as Ctrl-C does: the client and its workers
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
-    assert "interrupted:" in err and "--resume" in err
+    assert "interrupted:" in err and "--resume" in err and "Traceback" not in err
     ended = [int(r["variant"]) for r in table(out) if r["status"] == "done"]
     assert 2 <= len(ended) < 64
     assert all((out / f"cantilever_traction_{i}" / "result.json").exists() for i in ended)

@@ -102,7 +102,24 @@ def connect(address: str | None = None, workers: int | None = None, *,
                        "options": {"dashboard": False, "dashboard_address": ":0"}})
     client = distributed.Client(cluster)
     client.wait_for_workers(workers, timeout=4 * timeout)
+    client.register_plugin(_ignore_sigint_plugin(distributed), name="warp-fvm-ignore-sigint")
     return Farm(client, cluster)
+
+
+def _ignore_sigint_plugin(distributed):
+    """A worker plugin that makes local workers (and their restarts) ignore SIGINT: Ctrl-C on a
+    terminal reaches the whole process group, and only the client should act on it (it stops
+    the sweep, then closes the cluster)."""
+
+    class IgnoreSigint(distributed.WorkerPlugin):
+        def setup(self, worker):
+            import signal
+            import threading
+
+            if threading.current_thread() is threading.main_thread():
+                signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    return IgnoreSigint()
 
 
 # -- the task (runs on a worker) ---------------------------------------------------------------
