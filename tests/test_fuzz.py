@@ -96,9 +96,11 @@ def test_mesh_validation_never_crashes(vertices, triangles):
 
 @settings(max_examples=150, deadline=None)
 @given(nx=st.integers(1, 6), ny=st.integers(1, 6), seed=st.integers(0, 1000),
-       jitter=st.floats(0.0, 0.3))
+       jitter=st.floats(0.0, 0.24))
 def test_perturbed_valid_meshes_pass_and_validate(nx, ny, seed, jitter):
-    """Interior jitter below half a cell keeps a rectangle valid; the geometry then holds."""
+    """Interior jitter below a quarter of a cell in each coordinate keeps a rectangle valid
+    (a unit right triangle's area ½ stays positive for moves up to 0.25; at 0.3 it can fold,
+    which the mesh check rightly refuses); the geometry then holds."""
     from warp_fvm.core.geometry import dual_geometry
     from warp_fvm.core.mesh import rectangle
 

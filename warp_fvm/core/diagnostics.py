@@ -14,7 +14,7 @@ scheme's kernel is ``edge_kernels.edge_diagnostics`` (U = Σ_k A_k Ψ(F_k)).
 
 
 import functools
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from types import SimpleNamespace
 
 import numpy as np
@@ -50,8 +50,8 @@ class Frame:
     probes: tuple[float, ...] = ()
 
     def row(self) -> tuple:
-        values = asdict(self)
-        return tuple(values[c] for c in SERIES_COLUMNS) + tuple(self.probes)
+        """The values of ``SERIES_COLUMNS`` and then of the further probes."""
+        return tuple(getattr(self, c) for c in SERIES_COLUMNS) + tuple(self.probes)
 
 
 @functools.cache
