@@ -1,0 +1,242 @@
+"""Turek & Hron's CSM3 benchmark for both strain schemes over refined meshes, the window of
+the estimator over a 10 s run, and the shipped scene timed.
+
+    python benchmarks/validation/csm3.py [--device cpu|cuda] [--quick] [--out docs]
+
+The problem, the estimator and the timing: ``csm3_problem.py``. Series: each scheme on the
+right-diagonal meshes 70 × 4, 140 × 8, 280 × 16 (square 5, 2.5, 1.25 mm cells; triangles
+also 560 × 32, since they approach the limit slowly) and on the alternate diagonals 70 × 4,
+140 × 8; symplectic Euler at 0.9 × its critical step, mixed
+precision. Each series' mesh limit is the Richardson extrapolation of its three finest meshes
+with the observed order (``limit``). The window study runs the edge scheme on 140 × 8 for 10 s
+and applies the estimator to each whole period. Last, ``scenes/csm3.toml`` as shipped (its
+mesh file, dt = "auto") is run three times and its best stepping wall time reported.
+
+Writes OUT/csm3.csv (OUT/csm3_cuda.csv on a GPU: every mesh row, the limits and the scene) and
+OUT/csm3.png, and prints the table.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/, for common.py
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import common  # noqa: E402
+from csm3_problem import (PAPER, ROOT, SAMPLE, Config, estimate, run, sample_tip,  # noqa: E402
+                          warm_up)
+
+SERIES = [("edge", "right", ((70, 4), (140, 8), (280, 16))),
+          ("triangle", "right", ((70, 4), (140, 8), (280, 16), (560, 32))),
+          ("edge", "alternate", ((70, 4), (140, 8))),
+          ("triangle", "alternate", ((70, 4), (140, 8)))]
+QUICK_SERIES = [("edge", "right", ((70, 4), (140, 8))), ("triangle", "right", ((70, 4),))]
+LONG = Config(140, 8, "edge")  # the 10 s run of the window study
+LONG_DURATION = 10.0  # s: the span of the paper's plots
+QUANTITIES = ("uy_amplitude", "frequency", "uy_mean", "ux_mean")
+COLUMNS = ("scheme", "diagonal", "cells", "nx", "ny", "triangles", "method", "precision",
+           "dt", "dt_over_limit", "steps", "simulated", "frequency", "uy_mean", "uy_amplitude",
+           "uy_min", "uy_max", "ux_mean", "ux_amplitude", "frequency_error",
+           "uy_amplitude_error", "uy_mean_error", "ux_mean_error", "ux_amplitude_error", "error",
+           "wall_s", "setup_s", "device", "failure")
+
+
+def row(r: dict, device: str) -> dict:
+    """A CSV row of a ``run`` result."""
+    c = r["config"]
+    return {"scheme": c.scheme, "diagonal": c.diagonal, "cells": c.cells, "nx": c.nx,
+            "ny": c.ny, "method": c.method, "precision": c.precision, "device": device,
+            **{k: r[k] for k in COLUMNS if k in r}}
+
+
+def limit(rows: list[dict], key: str) -> tuple[float, float]:
+    """(limit, observed order) of ``key`` over the last three meshes of a series refined by 2:
+    p = log₂ |d₁/d₂|, u∞ = u₃ + (u₃ − u₂)/(2^p − 1); p = 2 assumed outside [1, 4] (NaN with
+    fewer than three meshes)."""
+    if len(rows) < 3:
+        return float("nan"), float("nan")
+    a, b, c = (r[key] for r in rows[-3:])
+    p = np.log2(abs((b - a) / (c - b))) if c != b and b != a else float("nan")
+    q = p if 1.0 <= p <= 4.0 else 2.0
+    return float(c + (c - b) / (2.0**q - 1.0)), float(p)
+
+
+def study(device: str, quick: bool = False, log=print) -> tuple[list[dict], dict, dict]:
+    """Rows of every mesh of every series, the limits per series and the long run."""
+    warm_up(device)
+    rows, limits, results = [], {}, {}
+    for scheme, diagonal, meshes in (QUICK_SERIES if quick else SERIES):
+        sel = []
+        for nx, ny in meshes:
+            r = run(Config(nx, ny, scheme, diagonal=diagonal), device)
+            results[scheme, diagonal, nx, ny] = r
+            sel.append(row(r, device))
+            log(table_line(sel[-1]))
+        rows += sel
+        limits[scheme, diagonal] = {k: limit(sel, k) for k in QUANTITIES}
+    long = None
+    if not quick:
+        r = run(LONG, device, duration=LONG_DURATION)
+        per = []
+        for k in range(100):
+            e = estimate(r["t"], r["ux"], r["uy"], 1, k)
+            if not np.isfinite(e["frequency"]):
+                break
+            per.append(e)
+        long = {"result": r, "periods": per}
+    return rows, limits, {"results": results, "long": long}
+
+
+def table_line(r: dict) -> str:
+    return (f"{r['scheme']:8} {r['diagonal']:9} {r['cells']:>7} {r['triangles']:6d} "
+            f"{r['dt']:9.3e} {r['steps']:7d} {1e3 * r['uy_mean']:8.3f} ± "
+            f"{1e3 * r['uy_amplitude']:7.3f} ({100 * r['uy_amplitude_error']:+6.2f}%) "
+            f"{r['frequency']:7.4f} ({100 * r['frequency_error']:+6.2f}%) "
+            f"{1e3 * r['ux_mean']:8.3f} ± {1e3 * r['ux_amplitude']:6.3f} "
+            f"{r['wall_s']:6.2f} s {r['failure']}")
+
+
+HEADER = (f"{'scheme':8} {'diagonal':9} {'cells':>7} {'tri':>6} {'dt [s]':>9} {'steps':>7} "
+          f"{'u_y mean ± amplitude [mm]':>36} {'f [Hz]':>16} {'u_x [mm]':>17} {'wall':>8}")
+
+
+def scene_run(device: str, repeats: int = 3) -> dict:
+    """The shipped ``scenes/csm3.toml`` (its own mesh file, scheme and dt = "auto"), sampled
+    every ``SAMPLE`` s as ``run`` does, ``repeats`` times: the estimates, the best stepping wall
+    time and the best setup time [s] (scene, mesh file, critical step, model)."""
+    from warp_fvm import Simulation, load_scene
+
+    runs = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        sim = Simulation(load_scene(ROOT / "scenes" / "csm3.toml"), device)
+        setup = time.perf_counter() - start
+        r = sample_tip(sim, max(1, int(round(SAMPLE / sim.dt))), sim.scene.time.duration)
+        r["setup_s"] += setup
+        runs.append(r)
+    best = min(runs, key=lambda r: r["wall_s"])
+    return {**best, "walls": [r["wall_s"] for r in runs], "scheme": sim.model.scheme,
+            "cells": f"{sim.model.triangle_count // 2} cells"}
+
+
+def plot(rows, limits, extra, path: Path) -> None:
+    """Tip histories of the first period, the 10 s run with its per-period estimates, and the
+    errors against the paper over the meshes."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a1, a2, a3) = plt.subplots(1, 3, figsize=(16, 4.6))
+    lo, hi = (PAPER["uy_mean"] - PAPER["uy_amplitude"], PAPER["uy_mean"] + PAPER["uy_amplitude"])
+    for (scheme, diagonal, nx, ny), r in extra["results"].items():
+        if diagonal != "right":
+            continue
+        a1.plot(r["t"], 1e3 * r["uy"], lw=1.0, ls="-" if scheme == "edge" else ":",
+                label=f"{scheme} {nx}x{ny}")
+    for ax in (a1, a2):
+        ax.axhline(1e3 * lo, color="k", lw=0.7, ls="--", label="paper: min, max")
+        ax.axhline(1e3 * hi, color="k", lw=0.7, ls="--")
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("u_y(A) [mm]")
+    a1.set_title("first period after release (right diagonals)")
+    a1.legend(fontsize=7)
+    long = extra.get("long")
+    if long:
+        r = long["result"]
+        a2.plot(r["t"], 1e3 * r["uy"], lw=0.6, color="C0", label=f"edge {LONG.cells}")
+        ax2 = a2.twinx()
+        mids = [0.5 * (e["t_first"] + e["t_last"]) for e in long["periods"]]
+        ax2.plot(mids, [100 * (e["uy_amplitude"] / PAPER["uy_amplitude"] - 1)
+                        for e in long["periods"]], "o-", color="C3", ms=3, label="amplitude")
+        ax2.plot(mids, [100 * (e["frequency"] / PAPER["frequency"] - 1)
+                        for e in long["periods"]], "s-", color="C2", ms=3, label="frequency")
+        ax2.set_ylabel("per-period error against the paper [%]")
+        ax2.legend(fontsize=7, loc="center right")
+        a2.set_title(f"{LONG_DURATION:g} s from rest: each whole period")
+        a2.legend(fontsize=7, loc="lower left")
+    for (scheme, diagonal), marker in ((("edge", "right"), "o"), (("triangle", "right"), "s"),
+                                       (("edge", "alternate"), "^"),
+                                       (("triangle", "alternate"), "v")):
+        sel = [r for r in rows if (r["scheme"], r["diagonal"]) == (scheme, diagonal)]
+        if not sel:
+            continue
+        ny = [r["ny"] for r in sel]
+        a3.semilogy(ny, [100 * abs(r["uy_amplitude_error"]) for r in sel], marker=marker,
+                    color="C3", ls="-" if scheme == "edge" else ":",
+                    label=f"amplitude, {scheme} {diagonal}")
+        a3.semilogy(ny, [100 * abs(r["frequency_error"]) for r in sel], marker=marker,
+                    color="C2", ls="-" if scheme == "edge" else ":",
+                    label=f"frequency, {scheme} {diagonal}")
+    for key, color in (("uy_amplitude", "C3"), ("frequency", "C2")):
+        value = limits.get(("edge", "right"), {}).get(key, (np.nan,))[0]
+        if np.isfinite(value):
+            a3.axhline(100 * abs(value / PAPER[key] - 1), color=color, lw=0.8, ls="--")
+    a3.axhline(0.3, color="0.5", lw=0.6)
+    a3.axhline(0.5, color="0.5", lw=0.6, ls="-.")
+    a3.set_xlabel("cells through the thickness n_y (n_x = 17.5 n_y)")
+    a3.set_ylabel("|error| against the paper [%]")
+    a3.set_title("dashed: edge-scheme mesh limit; grey: 0.3 %, 0.5 %")
+    a3.legend(fontsize=6)
+    for ax in (a1, a2, a3):
+        ax.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv=None):
+    p = common.parser(__doc__, quick="two edge meshes, one triangle mesh, no 10 s run",
+                      out="docs")
+    p.add_argument("--repeats", type=int, default=3, help="timed runs of the shipped scene")
+    a = p.parse_args(argv)
+    device = str(common.init_device(a.device))
+    start = time.perf_counter()
+    print(f"CSM3 on {device}: paper u_y = {1e3 * PAPER['uy_mean']:.3f} ± "
+          f"{1e3 * PAPER['uy_amplitude']:.3f} mm, u_x = {1e3 * PAPER['ux_mean']:.3f} ± "
+          f"{1e3 * PAPER['ux_amplitude']:.3f} mm, {PAPER['frequency']} Hz")
+    print(HEADER)
+    rows, limits, extra = study(device, a.quick)
+    for (scheme, diagonal), lim in limits.items():
+        if np.isfinite(lim["frequency"][0]):
+            text = ", ".join(f"{k} {1e3 * v if k != 'frequency' else v:.5g} "
+                             f"({100 * (v / PAPER[k] - 1):+.2f} %, p = {order:.2f})"
+                             for k, (v, order) in lim.items())
+            print(f"mesh limit {scheme} {diagonal}: {text}")
+    long = extra["long"]
+    if long:
+        per = long["periods"]
+        amp = [e["uy_amplitude"] / PAPER["uy_amplitude"] - 1 for e in per]
+        freq = [e["frequency"] / PAPER["frequency"] - 1 for e in per]
+        print(f"{LONG.scheme} {LONG.cells}, {LONG_DURATION:g} s, {len(per)} whole periods: "
+              f"amplitude {100 * min(amp):+.2f} … {100 * max(amp):+.2f} %, frequency "
+              f"{100 * min(freq):+.2f} … {100 * max(freq):+.2f} %; last period "
+              f"{100 * amp[-1]:+.2f} %, {100 * freq[-1]:+.2f} %")
+    scene = scene_run(device, a.repeats)
+    print(f"scenes/csm3.toml ({scene['scheme']}, {scene['triangles']} triangles, dt "
+          f"{scene['dt']:.3e} s): amplitude {100 * scene['uy_amplitude_error']:+.2f} %, "
+          f"frequency {100 * scene['frequency_error']:+.2f} %, mean "
+          f"{100 * scene['uy_mean_error']:+.2f} %; stepping {scene['wall_s']:.2f} s (best of "
+          f"{len(scene['walls'])}: {', '.join(f'{w:.2f}' for w in scene['walls'])}), setup "
+          f"{scene['setup_s']:.2f} s")
+    out = a.out
+    out.mkdir(parents=True, exist_ok=True)
+    suffix = "" if device == "cpu" else f"_{device.split(':')[0]}"
+    summary = [dict(scheme=s, diagonal=d, cells="limit", **{k: v for k, (v, _) in lim.items()},
+                    **{f"{k}_order": o for k, (_, o) in lim.items()}, device=device)
+               for (s, d), lim in limits.items()]
+    scene_row = {"scheme": scene["scheme"], "diagonal": "right", "cells": "scene",
+                 "device": device, **{k: scene[k] for k in COLUMNS if k in scene}}
+    common.write_csv(out / f"csm3{suffix}.csv", rows + summary + [scene_row],
+                     COLUMNS + tuple(f"{k}_order" for k in QUANTITIES))
+    plot(rows, limits, extra, out / f"csm3{suffix}.png")
+    print(f"wrote {out}/csm3{suffix}.csv, csm3{suffix}.png in {time.perf_counter() - start:.0f} s")
+    return rows, limits, extra, scene
+
+
+if __name__ == "__main__":
+    main()
