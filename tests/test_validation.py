@@ -191,6 +191,25 @@ def test_slender_cantilever_first_frequency_within_2_percent(cpu):
     assert 0.96 < -mean / th["delta_t"] < 0.99
 
 
+def test_edge_scheme_beats_triangles_at_four_cells_through_the_height(cpu):
+    """The same beam on 80 × 4 cells (right diagonals), undamped under the sudden end load, one
+    period fitted: the edge-smoothed strain's mean deflection and frequency are within 2 % and
+    1 % of beam theory (−1.8 %, +0.1 %); linear triangles lock (−19 %, +11 %) and are at
+    least five times further off."""
+    import beam
+
+    th = beam.theory()
+    err = {}
+    for scheme in ("edge", "triangle"):
+        f, mean, _ = beam.natural_frequency((80, 4), "right", "linear", periods=1.0,
+                                            scheme=scheme)
+        err[scheme] = (-mean / th["delta_t"] - 1, f / th["f_t"] - 1)
+    assert abs(err["edge"][0]) < 0.02 and abs(err["edge"][1]) < 0.01
+    assert err["triangle"][0] < -0.1 and err["triangle"][1] > 0.05
+    assert abs(err["triangle"][0]) > 5 * abs(err["edge"][0])
+    assert abs(err["triangle"][1]) > 5 * abs(err["edge"][1])
+
+
 def test_beam_theory_formulas():
     """δ_A < δ_T < δ_B (0.27 % apart at L/h = 20), and the first-order Timoshenko frequency
     correction agrees with a fine 1D Timoshenko FE model to 1e-4."""

@@ -39,6 +39,12 @@ the first-order Rayleigh-quotient correction for rotary inertia (ρI θ̇²) and
 (for mode 1, ∫φ'''²/∫φ''² = ∫φ'²/∫φ²). ``timoshenko_fe_frequency`` checks it against a fine 1D
 Timoshenko finite-element model.
 
+Both strain schemes (``[scheme] strain``): ``triangle`` (F constant per triangle: linear FEM,
+which locks in bending) on the alternate diagonals with n_y = 4, 8, 10, 12, 16, 20 and the right
+ones with n_y = 4, 8, 12; ``edge`` (F smoothed over each edge's diamond) on both diagonals with
+n_y = 4, 8, 12; n_x = 20 n_y (square cells). Each scheme's mesh limit extrapolates its three
+finest alternate meshes in 1/n_y².
+
 Writes ``beam.csv`` and ``beam.png`` into --out and prints the table.
 """
 
@@ -60,11 +66,15 @@ import common  # noqa: E402
 
 LENGTH, HEIGHT, YOUNG, POISSON, DENSITY, TRACTION = 10.0, 0.5, 1.0e5, 0.3, 100.0, -1.0
 KAPPA, BETA1 = 5.0 / 6.0, 1.875104068711961
-MESHES = [("alternate", 80, 4), ("alternate", 160, 8), ("alternate", 200, 10),
-          ("alternate", 240, 12), ("alternate", 320, 16), ("alternate", 400, 20),
-          ("right", 160, 8), ("right", 240, 12)]
-QUICK = [("alternate", 80, 4), ("alternate", 160, 8), ("right", 160, 8)]
+MESHES = {"triangle": [("alternate", 80, 4), ("alternate", 160, 8), ("alternate", 200, 10),
+                       ("alternate", 240, 12), ("alternate", 320, 16), ("alternate", 400, 20),
+                       ("right", 80, 4), ("right", 160, 8), ("right", 240, 12)],
+          "edge": [("alternate", 80, 4), ("alternate", 160, 8), ("alternate", 240, 12),
+                   ("right", 80, 4), ("right", 160, 8), ("right", 240, 12)]}
+QUICK = {"triangle": [("alternate", 80, 4), ("alternate", 160, 8), ("right", 160, 8)],
+         "edge": [("alternate", 80, 4), ("right", 80, 4)]}
 MODELS = ("linear", "stvk")
+SCHEMES = ("triangle", "edge")
 
 
 def section():
@@ -114,8 +124,8 @@ def timoshenko_fe_frequency(n: int = 400) -> float:
 
 
 def beam_scene(cells, diagonal="alternate", model="linear", dt=1e-3, duration=1.0,
-               damping=None, tolerance=1e-5, output_every=500) -> dict:
-    scene = {"name": "slender_beam", "precision": "float64",
+               damping=None, tolerance=1e-5, output_every=500, scheme="triangle") -> dict:
+    scene = {"name": "slender_beam", "precision": "float64", "scheme": {"strain": scheme},
              "mesh": {"shape": "rectangle", "length": LENGTH, "height": HEIGHT,
                       "origin": [0.0, -HEIGHT / 2], "cells": list(cells), "diagonal": diagonal},
              "material": {"model": model, "young": YOUNG, "poisson": POISSON,
@@ -131,20 +141,24 @@ def beam_scene(cells, diagonal="alternate", model="linear", dt=1e-3, duration=1.
 
 
 @functools.cache
-def stable_dt(cells, diagonal, model, safety=0.9) -> float:
-    """0.9 × the predicted critical step 2/ω_max of the mesh [s]."""
-    return safety * critical_dt(scene_omega_max(parse_scene(beam_scene(cells, diagonal, model))))
+def stable_dt(cells, diagonal, model, safety=0.9, scheme="triangle") -> float:
+    """0.9 × the predicted critical step 2/ω_max of the mesh and scheme [s]."""
+    scene = parse_scene(beam_scene(cells, diagonal, model, scheme=scheme))
+    return safety * critical_dt(scene_omega_max(scene))
 
 
-def static_deflection(cells, diagonal="alternate", model="linear", tolerance=1e-5):
+def static_deflection(cells, diagonal="alternate", model="linear", tolerance=1e-5,
+                      scheme="triangle"):
     """Tip deflection u_y [m] at rest by dynamic relaxation, and the number of steps taken."""
-    dt = stable_dt(cells, diagonal, model)
+    dt = stable_dt(cells, diagonal, model, scheme=scheme)
     c = 2 * (2 * np.pi * theory()["f_t"])  # critical damping of the first mode
-    scene = parse_scene(beam_scene(cells, diagonal, model, dt, 400.0, c, tolerance))
+    scene = parse_scene(beam_scene(cells, diagonal, model, dt, 400.0, c, tolerance,
+                                   scheme=scheme))
     result = run_scene(scene, "cpu", None, outputs=OutputOptions(usd=False),
                        control=RunControl(keep_frames=False))
     if not result.at_rest:
-        raise RuntimeError(f"{cells} {diagonal} {model}: not at rest after {result.steps} steps")
+        raise RuntimeError(f"{cells} {diagonal} {model} {scheme}: not at rest after "
+                           f"{result.steps} steps")
     return result.frames[-1].probe_uy, result.steps
 
 
@@ -167,13 +181,14 @@ def fit_frequency(t: np.ndarray, u: np.ndarray, guess: float) -> tuple[float, fl
 
 
 def natural_frequency(cells, diagonal="alternate", model="linear", periods=3.0,
-                      samples_per_period=100):
+                      samples_per_period=100, scheme="triangle"):
     """First frequency [Hz] from the undamped tip history after a sudden constant load, the fitted
     mean tip deflection [m], and the (t, u_y) history."""
     guess = theory()["f_t"]
-    dt = stable_dt(cells, diagonal, model)
+    dt = stable_dt(cells, diagonal, model, scheme=scheme)
     every = max(1, int(round(1.0 / (guess * samples_per_period * dt))))
-    scene = parse_scene(beam_scene(cells, diagonal, model, dt, 2 * periods / guess))
+    scene = parse_scene(beam_scene(cells, diagonal, model, dt, 2 * periods / guess,
+                                   scheme=scheme))
     sim = Simulation(scene, "cpu")
     t, u = [0.0], [0.0]
     while t[-1] < periods / guess:
@@ -199,23 +214,26 @@ def plot(rows, th, limits, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (a1, a2, a3) = plt.subplots(1, 3, figsize=(15, 4.4))
+    fig, (a1, a2, a3) = plt.subplots(1, 3, figsize=(15, 4.8))
+    colours = {("triangle", "alternate"): "C0", ("triangle", "right"): "C1",
+               ("edge", "alternate"): "C2", ("edge", "right"): "C3"}
     for model, marker, ls in (("linear", "o", "-"), ("stvk", "x", ":")):
-        for diagonal, color in (("alternate", "C0"), ("right", "C1")):
-            sel = [r for r in rows if r["model"] == model and r["diagonal"] == diagonal]
+        for (scheme, diagonal), color in colours.items():
+            sel = [r for r in rows if (r["model"], r["scheme"], r["diagonal"]) ==
+                   (model, scheme, diagonal)]
             if not sel:
                 continue
             ny = np.array([r["ny"] for r in sel])
             d = np.array([r["deflection"] / th["delta_t"] for r in sel])
             f = np.array([r["frequency"] / th["f_t"] for r in sel])
-            label = f"{model}, {diagonal}"
+            label = f"{scheme}, {model}, {diagonal}"
             a1.plot(ny, d, marker=marker, color=color, ls=ls, label=label)
             a2.plot(ny, f, marker=marker, color=color, ls=ls, label=label)
             if model == "linear":
                 a3.loglog(ny, 100 * np.abs(d - 1), marker="o", color=color,
-                          label=f"deflection, {diagonal}")
+                          label=f"deflection, {scheme}, {diagonal}")
                 a3.loglog(ny, 100 * np.abs(f - 1), marker="s", color=color, ls="--",
-                          label=f"frequency, {diagonal}")
+                          label=f"frequency, {scheme}, {diagonal}")
     ny = np.array([4, 20])
     a3.loglog(ny, 12.6 * (ny / 4.0) ** -2, "k:", lw=0.8, label="slope −2")
     a3.axhline(1.0, color="0.5", lw=0.8)
@@ -228,15 +246,15 @@ def plot(rows, th, limits, path):
         ax.axhline(1.0, color="k", lw=0.8)
         for (label, value), ls in zip(ref.items(), ("--", "-.")):
             ax.axhline(value, color="0.4", ls=ls, lw=0.8, label=label)
-        if "linear" in limits:
-            ax.axhline(limits["linear"][key], color="C2", ls=":", lw=1.2,
-                       label="mesh limit (Richardson, linear)")
+        if ("triangle", "linear") in limits:
+            ax.axhline(limits["triangle", "linear"][key], color="k", ls=":", lw=1.2,
+                       label="mesh limit (Richardson, triangle, linear)")
         ax.set_ylabel(name)
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=6)
     a1.set_title("static tip deflection (dynamic relaxation)")
     a2.set_title("first natural frequency (undamped, fitted)")
     a3.set_title("|error| against δ_T and f_T [%] (linear)")
-    a3.legend(fontsize=7)
+    a3.legend(fontsize=6)
     a3.set_xticks([4, 8, 12, 16, 20], ["4", "8", "12", "16", "20"])
     a3.minorticks_off()
     for ax in (a1, a2, a3):
@@ -249,6 +267,23 @@ def plot(rows, th, limits, path):
     plt.close(fig)
 
 
+def beam_row(scheme, model, diagonal, nx, ny, th) -> dict:
+    """Static deflection and first frequency of one mesh, their errors and the wall time."""
+    start = time.perf_counter()
+    uy, steps = static_deflection((nx, ny), diagonal, model, scheme=scheme)
+    f, mean, _ = natural_frequency((nx, ny), diagonal, model, scheme=scheme)
+    row = {"scheme": scheme, "model": model, "diagonal": diagonal, "nx": nx, "ny": ny,
+           "triangles": 2 * nx * ny, "dt": stable_dt((nx, ny), diagonal, model, scheme=scheme),
+           "static_steps": steps, "deflection": -uy, "frequency": f,
+           "mean_of_vibration": -mean, "wall_s": time.perf_counter() - start}
+    row["deflection_error"] = row["deflection"] / th["delta_t"] - 1
+    row["frequency_error"] = f / th["f_t"] - 1
+    print(f"{scheme:8} {model:7} {diagonal:9} {nx:>3}x{ny:<3} {row['triangles']:>6} "
+          f"{row['dt']:9.3g} {steps:>7} {uy:10.6f} {100 * row['deflection_error']:+7.2f}% "
+          f"{f:9.6f} {100 * row['frequency_error']:+7.2f}% {row['wall_s']:5.0f}s", flush=True)
+    return row
+
+
 def main(argv=None):
     args = common.parser(__doc__, device=False, quick="coarse meshes only (about a minute)",
                          out="docs").parse_args(argv)
@@ -259,35 +294,28 @@ def main(argv=None):
           f"δ_B = {th['delta_b']:.6g} m; f_EB = {th['f_eb']:.6g} Hz, f_T = {th['f_t']:.6g} Hz "
           f"(1D Timoshenko FE: {f_fe:.6g} Hz, {100 * (f_fe / th['f_t'] - 1):+.4f} %)")
     rows = []
-    header = (f"{'model':7} {'diagonal':9} {'cells':>7} {'tri':>6} {'dt [s]':>9} {'steps':>7} "
-              f"{'u_y [m]':>10} {'δ/δ_T-1':>8} {'f1 [Hz]':>9} {'f/f_T-1':>8} {'wall':>6}")
+    header = (f"{'scheme':8} {'model':7} {'diagonal':9} {'cells':>7} {'tri':>6} {'dt [s]':>9} "
+              f"{'steps':>7} {'u_y [m]':>10} {'δ/δ_T-1':>8} {'f1 [Hz]':>9} {'f/f_T-1':>8} "
+              f"{'wall':>6}")
     print(header)
-    for model in MODELS:
-        for diagonal, nx, ny in (QUICK if args.quick else MESHES):
-            start = time.perf_counter()
-            uy, steps = static_deflection((nx, ny), diagonal, model)
-            f, mean, _ = natural_frequency((nx, ny), diagonal, model)
-            row = {"model": model, "diagonal": diagonal, "nx": nx, "ny": ny,
-                   "triangles": 2 * nx * ny, "dt": stable_dt((nx, ny), diagonal, model),
-                   "static_steps": steps, "deflection": -uy, "frequency": f,
-                   "mean_of_vibration": -mean, "wall_s": time.perf_counter() - start}
-            row["deflection_error"] = row["deflection"] / th["delta_t"] - 1
-            row["frequency_error"] = f / th["f_t"] - 1
-            rows.append(row)
-            print(f"{model:7} {diagonal:9} {nx:>3}x{ny:<3} {row['triangles']:>6} {row['dt']:9.3g} "
-                  f"{steps:>7} {uy:10.6f} {100 * row['deflection_error']:+7.2f}% {f:9.6f} "
-                  f"{100 * row['frequency_error']:+7.2f}% {row['wall_s']:5.0f}s", flush=True)
+    plan = QUICK if args.quick else MESHES
+    for scheme in SCHEMES:
+        for model in MODELS:
+            for diagonal, nx, ny in plan[scheme]:
+                rows.append(beam_row(scheme, model, diagonal, nx, ny, th))
     limits = {}
-    for model in MODELS:
-        sel = [r for r in rows if r["model"] == model and r["diagonal"] == "alternate"][-3:]
-        if len(sel) == 3:
-            ny = [r["ny"] for r in sel]
-            d = richardson(ny, [r["deflection"] for r in sel])
-            f = richardson(ny, [r["frequency"] for r in sel])
-            limits[model] = (d / th["delta_t"], f / th["f_t"])
-            print(f"{model}: mesh limit (Richardson in 1/n_y², alternate n_y = {ny}): "
-                  f"δ∞/δ_T − 1 = {100 * (d / th['delta_t'] - 1):+.2f} %, "
-                  f"f∞/f_T − 1 = {100 * (f / th['f_t'] - 1):+.2f} %")
+    for scheme in SCHEMES:
+        for model in MODELS:
+            sel = [r for r in rows if (r["scheme"], r["model"], r["diagonal"]) ==
+                   (scheme, model, "alternate")][-3:]
+            if len(sel) == 3:
+                ny = [r["ny"] for r in sel]
+                d = richardson(ny, [r["deflection"] for r in sel])
+                f = richardson(ny, [r["frequency"] for r in sel])
+                limits[scheme, model] = (d / th["delta_t"], f / th["f_t"])
+                print(f"{scheme} {model}: mesh limit (Richardson in 1/n_y², alternate n_y = "
+                      f"{ny}): δ∞/δ_T − 1 = {100 * (d / th['delta_t'] - 1):+.2f} %, "
+                      f"f∞/f_T − 1 = {100 * (f / th['f_t'] - 1):+.2f} %")
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     common.write_csv(out / "beam.csv", rows)

@@ -58,13 +58,20 @@ PROBLEMS = {
 }
 SPACE_LEVELS = {"plate": (8, 16, 32, 64, 128, 256), "cantilever": (4, 8, 16, 32, 64, 128)}
 QUICK_LEVELS = {"plate": (8, 16, 32, 64), "cantilever": (4, 8, 16, 32)}
+# (problem, scheme, diagonal): the seed's two series on their full levels, every other
+# scheme and diagonal one level short (the finest meshes take minutes on the CPU).
+SERIES = [(problem, scheme, diagonal) for problem in PROBLEMS
+          for scheme in ("triangle", "edge") for diagonal in ("right", "alternate")]
+SCHEMES = ("triangle", "edge")
 TIME_STEPS = tuple(1e-3 / 2**k for k in range(6))
 T_END, DT_REF = 0.25, 1e-3 / 512
 
 
-def static_scene(problem: str, n: int, dt: float = 1e-3, tolerance: float = 1e-7) -> dict:
-    length, height, base, fixed, load, probe, c, diagonal = PROBLEMS[problem]
-    return {"name": problem, "precision": "float64",
+def static_scene(problem: str, n: int, dt: float = 1e-3, tolerance: float = 1e-7,
+                 scheme: str = "triangle", diagonal: str | None = None) -> dict:
+    length, height, base, fixed, load, probe, c, default = PROBLEMS[problem]
+    diagonal = diagonal or default
+    return {"name": problem, "precision": "float64", "scheme": {"strain": scheme},
             "mesh": {"shape": "rectangle", "length": length, "height": height,
                      "origin": [0.0, -height / 2], "cells": [base[0] * n, base[1] * n],
                      "diagonal": diagonal},
@@ -77,13 +84,16 @@ def static_scene(problem: str, n: int, dt: float = 1e-3, tolerance: float = 1e-7
 
 
 def static_probe(problem: str, n: int, dt_coarse: tuple[int, float] | None = None,
-                 tolerance: float = 1e-7, check_every: int = 200) -> tuple[float, int]:
+                 tolerance: float = 1e-7, check_every: int = 200, scheme: str = "triangle",
+                 diagonal: str | None = None) -> tuple[float, int]:
     """Probe u_y [m] at rest and the steps taken. The step is 0.8 × the critical step, which
     scales exactly as 1/n on these self-similar meshes: computed once on a coarse mesh
     ``dt_coarse = (n0, dt_crit(n0))`` (power iteration is slow on the finest meshes)."""
-    n0, crit0 = dt_coarse or (n, critical_dt(scene_omega_max(parse_scene(static_scene(problem, n)))))
+    kind = dict(scheme=scheme, diagonal=diagonal)
+    n0, crit0 = dt_coarse or (n, critical_dt(scene_omega_max(parse_scene(
+        static_scene(problem, n, **kind)))))
     dt = 0.8 * crit0 * n0 / n
-    sim = Simulation(parse_scene(static_scene(problem, n, dt, tolerance)), "cpu")
+    sim = Simulation(parse_scene(static_scene(problem, n, dt, tolerance, **kind)), "cpu")
     best, stalled = np.inf, 0
     while True:
         sim.step(check_every)
@@ -108,14 +118,22 @@ def richardson(values) -> float:
     return values[-1] + (values[-1] - values[-2]) / (2**p - 1)
 
 
-def space_study(problem: str, levels) -> list[dict]:
-    crit = (levels[0], critical_dt(scene_omega_max(parse_scene(static_scene(problem, levels[0])))))
+def space_study(problem: str, levels, scheme: str = "triangle",
+                diagonal: str | None = None) -> list[dict]:
+    """Rows of the probe u_y at rest on each level n, the Richardson limit of the last three,
+    the error against it and the observed orders (``problem`` with ``scheme`` and ``diagonal``,
+    default the problem's own)."""
+    diagonal = diagonal or PROBLEMS[problem][7]
+    kind = dict(scheme=scheme, diagonal=diagonal)
+    crit = (levels[0], critical_dt(scene_omega_max(parse_scene(
+        static_scene(problem, levels[0], **kind)))))
     values, rows = [], []
     for n in levels:
-        uy, steps = static_probe(problem, n, crit)
+        uy, steps = static_probe(problem, n, crit, **kind)
         values.append(uy)
-        rows.append({"study": f"space:{problem}", "n": n, "h": PROBLEMS[problem][1] / (
-            PROBLEMS[problem][2][1] * n), "steps": steps, "probe_uy": uy})
+        rows.append({"study": f"space:{problem}", "scheme": scheme, "diagonal": diagonal,
+                     "n": n, "h": PROBLEMS[problem][1] / (PROBLEMS[problem][2][1] * n),
+                     "steps": steps, "probe_uy": uy})
     limit = richardson(values)
     p = np.concatenate([[np.nan, np.nan], orders(values)])
     for row, order in zip(rows, p):
@@ -123,9 +141,10 @@ def space_study(problem: str, levels) -> list[dict]:
     return rows
 
 
-def probe_at(scene_name: str, dt: float, t_end: float = T_END) -> float:
+def probe_at(scene_name: str, dt: float, t_end: float = T_END, scheme: str = "triangle") -> float:
     """Probe u_y [m] at t_end of a built-in scene run in float64 with step dt."""
-    scene = load_scene(scene_name, ['precision="float64"', f"time.dt={dt!r}"])
+    scene = load_scene(scene_name, ['precision="float64"', f"time.dt={dt!r}",
+                                    f'scheme.strain="{scheme}"'])
     sim = Simulation(scene, "cpu")
     steps = int(round(t_end / dt))
     chunk = max(1, steps // 10)
@@ -134,11 +153,12 @@ def probe_at(scene_name: str, dt: float, t_end: float = T_END) -> float:
     return sim.diagnostics().probe_uy
 
 
-def time_study(steps=TIME_STEPS, dt_ref=DT_REF, t_end=T_END, scene="cantilever_traction"):
+def time_study(steps=TIME_STEPS, dt_ref=DT_REF, t_end=T_END, scene="cantilever_traction",
+               scheme="triangle"):
     """Probe u_y at t_end for each dt, its error against the Richardson reference, the orders."""
-    ref = 2 * probe_at(scene, dt_ref, t_end) - probe_at(scene, 2 * dt_ref, t_end)
-    rows = [{"study": f"time:{scene}", "dt": dt, "probe_uy": probe_at(scene, dt, t_end),
-             "reference": ref} for dt in steps]
+    ref = 2 * probe_at(scene, dt_ref, t_end, scheme) - probe_at(scene, 2 * dt_ref, t_end, scheme)
+    rows = [{"study": f"time:{scene}", "scheme": scheme, "dt": dt,
+             "probe_uy": probe_at(scene, dt, t_end, scheme), "reference": ref} for dt in steps]
     errors = [abs(r["probe_uy"] - ref) for r in rows]
     for i, row in enumerate(rows):
         row["error"] = errors[i]
@@ -150,31 +170,43 @@ def fitted_slope(x, y) -> float:
     return float(np.polyfit(np.log(x), np.log(y), 1)[0])
 
 
-def plot(space: dict, times: list[dict], path):
+def plot(space: dict, times: dict, path):
+    """Space: |u_h − u∞| against h per problem (every scheme and diagonal); time: the error
+    against Δt per scheme."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.2))
-    for (name, rows), marker in zip(space.items(), "os"):
-        h = np.array([r["h"] for r in rows[:-1]])
-        e = np.array([r["error"] for r in rows[:-1]])
-        a1.loglog(h, e, marker=marker, label=f"{name} (slope {fitted_slope(h[-3:], e[-3:]):.2f})")
-        a1.loglog(h, e[-1] * (h / h[-1]) ** 2, "k:", lw=0.8)
-    a1.set_xlabel("cell size h [m]")
-    a1.set_ylabel("|u_h − u∞| at the probe [m]")
-    a1.set_title("space: static probe displacement (dotted: slope 2)")
-    dt = np.array([r["dt"] for r in times])
-    e = np.array([r["error"] for r in times])
-    a2.loglog(dt, e, "o-", label=f"cantilever_traction (slope {fitted_slope(dt, e):.2f})")
+    fig, axes = plt.subplots(1, 3, figsize=(16, 4.6))
+    colours = {("triangle", "right"): "C0", ("triangle", "alternate"): "C1",
+               ("edge", "right"): "C2", ("edge", "alternate"): "C3"}
+    for ax, problem in zip(axes, PROBLEMS):
+        for (name, scheme, diagonal), rows in space.items():
+            if name != problem:
+                continue
+            h = np.array([r["h"] for r in rows[:-1]])
+            e = np.array([r["error"] for r in rows[:-1]])
+            ok = e > 0
+            ax.loglog(h[ok], e[ok], marker="o", color=colours[scheme, diagonal],
+                      label=f"{scheme}, {diagonal} (last order {rows[-1]['order']:.2f})")
+        ax.loglog(h, e[-1] * (h / h[-1]) ** 2, "k:", lw=0.8)
+        ax.set_xlabel("cell size h [m]")
+        ax.set_ylabel("|u_h − u∞| at the probe [m]")
+        ax.set_title(f"space: {problem} at rest (dotted: slope 2)")
+    a2 = axes[2]
+    for (scheme, rows), marker in zip(times.items(), "os"):
+        dt = np.array([r["dt"] for r in rows])
+        e = np.array([r["error"] for r in rows])
+        a2.loglog(dt, e, marker=marker, ls="-",
+                  label=f"cantilever_traction, {scheme} (slope {fitted_slope(dt, e):.2f})")
     a2.loglog(dt, e[-1] * dt / dt[-1], "k:", lw=0.8, label="slope 1")
     a2.set_xlabel("time step Δt [s]")
     a2.set_ylabel(f"|u(T) − u_ref(T)|, T = {T_END} s [m]")
     a2.set_title("time: symplectic Euler, fixed mesh")
-    for ax in (a1, a2):
+    for ax in axes:
         ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -184,27 +216,33 @@ def main(argv=None):
     args = common.parser(__doc__, device=False, quick="fewer refinements (seconds)",
                          out="docs").parse_args(argv)
     quiet()
-    levels = QUICK_LEVELS if args.quick else SPACE_LEVELS
     space = {}
-    for problem in PROBLEMS:
-        space[problem] = rows = space_study(problem, levels[problem])
-        print(f"space, {problem} (u∞ = {rows[0]['reference']:.9g} m, Richardson)")
+    for problem, scheme, diagonal in SERIES:
+        seed = scheme == "triangle" and diagonal == PROBLEMS[problem][7]
+        levels = QUICK_LEVELS[problem] if args.quick else (
+            SPACE_LEVELS[problem] if seed else SPACE_LEVELS[problem][:-1])
+        space[problem, scheme, diagonal] = rows = space_study(problem, levels, scheme, diagonal)
+        print(f"space, {problem}, {scheme}, {diagonal} (u∞ = {rows[0]['reference']:.9g} m, "
+              "Richardson)")
         print(f"{'n':>5} {'h [m]':>9} {'steps':>7} {'u_y [m]':>14} {'|u - u∞|':>10} {'order':>6}")
         for r in rows:
             print(f"{r['n']:5d} {r['h']:9.5f} {r['steps']:7d} {r['probe_uy']:14.9g} "
-                  f"{r['error']:10.3e} {r['order']:6.2f}")
-    times = time_study()
-    print(f"time, cantilever_traction, T = {T_END} s (reference: Richardson from dt = "
-          f"{DT_REF:.3g} s and {2 * DT_REF:.3g} s, u_y = {times[0]['reference']:.9g} m)")
-    print(f"{'dt [s]':>10} {'u_y [m]':>14} {'error':>10} {'order':>6}")
-    for r in times:
-        print(f"{r['dt']:10.3e} {r['probe_uy']:14.9g} {r['error']:10.3e} {r['order']:6.2f}")
-    dt = [r["dt"] for r in times]
-    print(f"fitted slope in time: {fitted_slope(dt, [r['error'] for r in times]):.3f}")
+                  f"{r['error']:10.3e} {r['order']:6.2f}", flush=True)
+    times = {}
+    for scheme in SCHEMES:
+        times[scheme] = rows = time_study(scheme=scheme)
+        print(f"time, cantilever_traction, {scheme}, T = {T_END} s (reference: Richardson from "
+              f"dt = {DT_REF:.3g} s and {2 * DT_REF:.3g} s, u_y = {rows[0]['reference']:.9g} m)")
+        print(f"{'dt [s]':>10} {'u_y [m]':>14} {'error':>10} {'order':>6}")
+        for r in rows:
+            print(f"{r['dt']:10.3e} {r['probe_uy']:14.9g} {r['error']:10.3e} {r['order']:6.2f}")
+        dt = [r["dt"] for r in rows]
+        print(f"fitted slope in time: {fitted_slope(dt, [r['error'] for r in rows]):.3f}")
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
-    rows = [r for rs in space.values() for r in rs] + times
-    fields = ["study", "n", "h", "dt", "steps", "probe_uy", "reference", "error", "order"]
+    rows = [r for rs in space.values() for r in rs] + [r for rs in times.values() for r in rs]
+    fields = ["study", "scheme", "diagonal", "n", "h", "dt", "steps", "probe_uy", "reference",
+              "error", "order"]
     common.write_csv(out / "convergence.csv", rows, fields)
     plot(space, times, out / "convergence.png")
     print(f"wrote {out / 'convergence.csv'}, {out / 'convergence.png'}")
