@@ -78,6 +78,19 @@ def init_device(name: str):
     return wp.get_device(name)
 
 
+def device_tag(device) -> str:
+    """File-name suffix of a device's results: "" for the CPU, "_h100" on an H100, otherwise
+    "_" + the lower-case device model with non-alphanumerics dropped (``_a100``, ...)."""
+    device = wp.get_device(device) if isinstance(device, str) else device
+    if device.is_cpu:
+        return ""
+    name = device.name.lower()
+    for model in ("h100", "h200", "a100", "l40", "b200"):
+        if model in name:
+            return f"_{model}"
+    return "_" + "".join(ch for ch in name if ch.isalnum())[:16]
+
+
 def describe(device) -> str:
     """``cpu (<name>)``: the device and its model name, for table titles."""
     return f"{device} ({device.name})"
