@@ -170,9 +170,12 @@ def write_md(rows, notes, path: Path, stem: str, command: str, device: str, runt
              "", f"Device `{device}`: {machine(device)}. "
              f"Whole study: {runtime / 60:.1f} min{' (--quick)' if quick else ''}. "
              + ("Timings on the shared 2-core development VM are noisy (other jobs share the "
-                "cores; expect up to 2× between runs); errors are deterministic." if device ==
-                "cpu" else "Each output frame is one graph launch plus a synchronisation, so "
-                "the smallest meshes are launch-bound."), "",
+                "cores; expect up to 2× between runs); errors are deterministic. The same study "
+                "on a GPU: `--device cuda` writes `pareto_<gpu>.*` (on an H100 "
+                "[pareto_h100.md](pareto_h100.md), whose present version predates this study "
+                "and awaits that run)." if device == "cpu" else
+                "Each output frame is one graph launch plus a synchronisation, so the smallest "
+                "meshes are launch-bound."), "",
              "## Cheapest configuration by target", "",
              "Relative error: the reference cantilever's RMS probe error over its peak |u|; "
              "CSM3's max(|amplitude error|, |frequency error|) of u_y(A) against the paper. "

@@ -204,9 +204,12 @@ def plot(space: dict, times: dict, path):
     a2.set_xlabel("time step Δt [s]")
     a2.set_ylabel(f"|u(T) − u_ref(T)|, T = {T_END} s [m]")
     a2.set_title("time: symplectic Euler, fixed mesh")
+    from matplotlib.ticker import NullFormatter
+
     for ax in axes:
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=7)
+        ax.xaxis.set_minor_formatter(NullFormatter())  # no crowded minor labels
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -10,10 +10,10 @@ also 560 × 32, since they approach the limit slowly) and on the alternate diago
 precision. Each series' mesh limit is the Richardson extrapolation of its three finest meshes
 with the observed order (``limit``). The window study runs the edge scheme on 140 × 8 for 10 s
 and applies the estimator to each whole period. Last, ``scenes/csm3.toml`` as shipped (its
-mesh file, dt = "auto") is run three times and its best stepping wall time reported.
+mesh file and step) is run three times and its best stepping wall time reported.
 
-Writes OUT/csm3.csv (OUT/csm3_cuda.csv on a GPU: every mesh row, the limits and the scene) and
-OUT/csm3.png, and prints the table.
+Writes OUT/csm3.csv (every mesh row, the limits and the scene), OUT/csm3_periods.csv (the
+estimator on each whole period of the 10 s run) and OUT/csm3.png, and prints the table; on a GPU OUT/csm3_<gpu>.csv and .png (``csm3_h100`` on an H100).
 """
 
 from __future__ import annotations
@@ -38,6 +38,8 @@ QUICK_SERIES = [("edge", "right", ((70, 4), (140, 8))), ("triangle", "right", ((
 LONG = Config(140, 8, "edge")  # the 10 s run of the window study
 LONG_DURATION = 10.0  # s: the span of the paper's plots
 QUANTITIES = ("uy_amplitude", "frequency", "uy_mean", "ux_mean")
+PERIOD_COLUMNS = ("t_first", "t_last", "frequency", "uy_mean", "uy_amplitude", "uy_min",
+                  "uy_max", "ux_mean", "ux_amplitude")
 COLUMNS = ("scheme", "diagonal", "cells", "nx", "ny", "triangles", "method", "precision",
            "dt", "dt_over_limit", "steps", "simulated", "frequency", "uy_mean", "uy_amplitude",
            "uy_min", "uy_max", "ux_mean", "ux_amplitude", "frequency_error",
@@ -105,7 +107,7 @@ HEADER = (f"{'scheme':8} {'diagonal':9} {'cells':>7} {'tri':>6} {'dt [s]':>9} {'
 
 
 def scene_run(device: str, repeats: int = 3) -> dict:
-    """The shipped ``scenes/csm3.toml`` (its own mesh file, scheme and dt = "auto"), sampled
+    """The shipped ``scenes/csm3.toml`` (its own mesh file, scheme and step), sampled
     every ``SAMPLE`` s as ``run`` does, ``repeats`` times: the estimates, the best stepping wall
     time and the best setup time [s] (scene, mesh file, critical step, model)."""
     from warp_fvm import Simulation, load_scene
@@ -120,7 +122,7 @@ def scene_run(device: str, repeats: int = 3) -> dict:
         runs.append(r)
     best = min(runs, key=lambda r: r["wall_s"])
     return {**best, "walls": [r["wall_s"] for r in runs], "scheme": sim.model.scheme,
-            "cells": f"{sim.model.triangle_count // 2} cells"}
+            "cells": "scene"}
 
 
 def plot(rows, limits, extra, path: Path) -> None:
@@ -215,7 +217,11 @@ def main(argv=None):
         print(f"{LONG.scheme} {LONG.cells}, {LONG_DURATION:g} s, {len(per)} whole periods: "
               f"amplitude {100 * min(amp):+.2f} … {100 * max(amp):+.2f} %, frequency "
               f"{100 * min(freq):+.2f} … {100 * max(freq):+.2f} %; last period "
-              f"{100 * amp[-1]:+.2f} %, {100 * freq[-1]:+.2f} %")
+              f"{100 * amp[-1]:+.2f} %, {100 * freq[-1]:+.2f} %; u_y at the tops "
+              f"{1e3 * min(e['uy_max'] for e in per):+.3f} … "
+              f"{1e3 * max(e['uy_max'] for e in per):+.3f} mm, at the bottoms "
+              f"{1e3 * min(e['uy_min'] for e in per):.3f} … "
+              f"{1e3 * max(e['uy_min'] for e in per):.3f} mm")
     scene = scene_run(device, a.repeats)
     print(f"scenes/csm3.toml ({scene['scheme']}, {scene['triangles']} triangles, dt "
           f"{scene['dt']:.3e} s): amplitude {100 * scene['uy_amplitude_error']:+.2f} %, "
@@ -225,7 +231,7 @@ def main(argv=None):
           f"{scene['setup_s']:.2f} s")
     out = a.out
     out.mkdir(parents=True, exist_ok=True)
-    suffix = "" if device == "cpu" else f"_{device.split(':')[0]}"
+    suffix = common.device_tag(device)  # "" on the CPU, "_h100" on an H100
     summary = [dict(scheme=s, diagonal=d, cells="limit", **{k: v for k, (v, _) in lim.items()},
                     **{f"{k}_order": o for k, (_, o) in lim.items()}, device=device)
                for (s, d), lim in limits.items()]
@@ -233,8 +239,14 @@ def main(argv=None):
                  "device": device, **{k: scene[k] for k in COLUMNS if k in scene}}
     common.write_csv(out / f"csm3{suffix}.csv", rows + summary + [scene_row],
                      COLUMNS + tuple(f"{k}_order" for k in QUANTITIES))
+    if long:
+        common.write_csv(out / f"csm3_periods{suffix}.csv",
+                         [{"period": k + 1, **{key: e[key] for key in PERIOD_COLUMNS}}
+                          for k, e in enumerate(long["periods"])])
     plot(rows, limits, extra, out / f"csm3{suffix}.png")
-    print(f"wrote {out}/csm3{suffix}.csv, csm3{suffix}.png in {time.perf_counter() - start:.0f} s")
+    periods = f"csm3_periods{suffix}.csv, " if long else ""
+    print(f"wrote {out}/csm3{suffix}.csv, {periods}csm3{suffix}.png in "
+          f"{time.perf_counter() - start:.0f} s")
     return rows, limits, extra, scene
 
 

@@ -174,8 +174,9 @@ def run(c: Config, device: str = "cpu", periods: int = 1, duration: float | None
     dt = sample / every
     total = duration if duration is not None else (periods + 0.6) * PERIOD_GUESS * 1.05
     sim = Simulation(parse_scene(scene_dict(c, dt, total)), device)
+    build = time.perf_counter() - start
     out = sample_tip(sim, every, total, periods if duration is None else None)
-    out["setup_s"] += time.perf_counter() - start
+    out["setup_s"] += build
     return {"config": c, "limit": limit, "dt_over_limit": dt / limit, **out}
 
 
