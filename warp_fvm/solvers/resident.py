@@ -10,7 +10,8 @@ one launch, its forces accumulated in shared memory. The physics is that of the 
 shared memory of a CUDA block); ``choose_stepping`` picks resident stepping for explicit
 solvers on CUDA when the mesh fits and a variant has at most ``CUDA_RESIDENT_ELEMENTS`` force
 elements (beyond, one block per variant leaves the GPU underused and the grid-wide kernels
-win), and not on the CPU (``CPU_RESIDENT``): both measured by ``benchmarks/step_rate.py``.
+win) once ``CUDA_RESIDENT`` is verified on a GPU, and not on the CPU (``CPU_RESIDENT``, measured
+by ``benchmarks/step_rate.py``).
 """
 
 from __future__ import annotations
@@ -27,6 +28,10 @@ CUDA_RESIDENT_ELEMENTS = 8192  # force elements per variant up to which CUDA run
 # On the CPU a graph-replayed launch costs about 0.12 µs, so per-phase launches are as fast as
 # one resident launch (benchmarks/step_rate.py --stepping launches,resident): auto keeps them.
 CPU_RESIDENT = False
+# On CUDA the first measurement hung: a tile element assignment (which holds a block barrier) sat
+# behind a per-thread branch. It is fixed (take_force), but the fix has not run on a GPU yet, so
+# auto keeps launches there until a GPU run of tests/test_cuda.py passes; ``resident`` opts in.
+CUDA_RESIDENT = False
 STEPPINGS = ("auto", "resident", "launches")
 
 
@@ -62,7 +67,7 @@ def choose_stepping(model, method: str, stepping: str = "auto") -> bool:
         return False
     if model.device.is_cuda:
         elements = int(np.max(np.diff(_element_offsets(model))))
-        return elements <= CUDA_RESIDENT_ELEMENTS
+        return CUDA_RESIDENT and elements <= CUDA_RESIDENT_ELEMENTS
     return CPU_RESIDENT
 
 

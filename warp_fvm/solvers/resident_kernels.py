@@ -9,7 +9,9 @@ that of the launch-per-phase solvers (``explicit_kernels.py``), in the same orde
 where Warp runs one lane per block: results are bit for bit those of the plain path there.
 
 Tile shape: ``capacity`` vertices per variant (a compile-time constant). Loops run the same
-trip count in every thread (cooperative tile calls), masked where past the end.
+trip count in every thread and every tile call is made by every thread (cooperative calls hold a
+barrier: one behind a thread-dependent branch would hang a CUDA block), masked where past the
+end.
 """
 
 import functools
@@ -84,10 +86,11 @@ def make_resident_kernels(precision, material, batched: bool, scheme: str, capac
 
     @wp.func
     def take_force(f: Tile, i: int, v0: int, ok: bool):
-        """Read vertex i's force from the tile (every thread calls) and clear it."""
+        """Read vertex i's force from the tile and clear it by adding its negative (x + (−x)
+        is +0 exactly). Every thread calls: the scatter is cooperative, and an element
+        assignment would hold a barrier that masked threads never reach."""
         fa = wp.tile_extract(f, i - v0)
-        if ok:
-            f[i - v0] = vec2a()
+        wp.tile_scatter_add(f, i - v0, -fa, ok)
         return fa
 
     @wp.func
