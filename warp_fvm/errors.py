@@ -3,6 +3,8 @@
 ``SceneError`` (exit 2): the input is invalid; nothing was simulated or written.
 ``SimulationFailure`` (exit 3): the simulation broke down (non-finite state, inverted triangle);
 every frame up to the failure has been written.
+``OutputError`` (exit 4): an output file could not be written (disk full, read-only file
+system, I/O error); the frames written before are kept, no partial file is left.
 """
 
 import json
@@ -57,3 +59,13 @@ class SimulationFailure(RuntimeError):
         self.step = step
         self.time = time
         super().__init__(f"step {step}, t = {time:.6g} s: {message}")
+
+
+class OutputError(RuntimeError):
+    """A file of the run could not be written. ``str(err)`` is one line: ``PATH: cannot write:
+    REASON`` (``REASON`` as the operating system says it, e.g. "No space left on device")."""
+
+    def __init__(self, path, reason: str, errno: int | None = None):
+        self.path, self.reason, self.errno = str(path), " ".join(str(reason).split()), errno
+        super().__init__(_CONTROL.sub(lambda m: repr(m.group())[1:-1],
+                                      f"{self.path}: cannot write: {self.reason}"))
