@@ -24,7 +24,8 @@ import numpy as np
 
 from ..core.fields import FIELDS, eval_fields, nodal_forces
 from ..core.mesh import boundary_edges
-from ..errors import SceneError
+from ..errors import OutputError, SceneError
+from .safefile import atomic_write
 
 log = logging.getLogger("warp_fvm")
 
@@ -143,7 +144,8 @@ def energy_figure(series: dict[str, np.ndarray], scene=None):
 def energy_plot(series_csv: str | Path, out_png: str | Path, scene=None) -> Path:
     """Draw series.csv into ``out_png`` (see the module docstring). Needs matplotlib."""
     out_png = Path(out_png)
-    energy_figure(read_series(series_csv), scene).savefig(out_png)
+    figure = energy_figure(read_series(series_csv), scene)
+    atomic_write(out_png, lambda f: figure.savefig(f, format="png"))
     return out_png
 
 
@@ -162,6 +164,8 @@ def write_energy_plot(out_dir: str | Path, scene=None) -> Path | None:
         if not series.exists() or len(read_series(series)["step"]) == 0:
             return None
         return energy_plot(series, out_dir / "energy.png", scene)
+    except OutputError:  # a write error (disk full): as for any output
+        raise
     except (OSError, ValueError) as exc:  # the run's results stand without their picture
         log.warning(f"energy.png not drawn: {exc}")
         return None
@@ -253,7 +257,8 @@ class FramePainter:
 
     def png(self, frame: int, path: str | Path) -> Path:
         path = Path(path)
-        self.figure(frame).savefig(path)
+        figure = self.figure(frame)
+        atomic_write(path, lambda f: figure.savefig(f, format="png"))
         return path
 
     def rgb(self, frame: int) -> np.ndarray:

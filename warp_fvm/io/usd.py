@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from . import usd_clips as clips
+from .safefile import fsync_path
 from .usd_layout import COLOR_PRIMVARS, Layout, colormap  # noqa: F401  (re-exported)
 
 _CUSTOM = "warp_fvm"  # customData key on the mesh prim: how the stage was laid out
@@ -108,14 +109,57 @@ class UsdWriter:
 
     @classmethod
     def reopen(cls, path: str | Path, keep_until_frame: int) -> "UsdWriter":
-        """Continue a stage written earlier, dropping its frames after ``keep_until_frame``."""
-        from pxr import Sdf
-
+        """Continue a stage written earlier, dropping its frames after ``keep_until_frame``
+        (and every chunk file after the last one kept, listed or not: a killed run may have
+        saved one before listing it). ``SceneError`` when the stage cannot be read or does not
+        hold every frame up to ``keep_until_frame`` (then it cannot be continued whole)."""
         from ..errors import SceneError
 
         self = cls.__new__(cls)
         self.path = Path(path)
-        root = Sdf.Layer.OpenAsAnonymous(str(self.path))
+        try:
+            starts, info = self._open_existing()
+        except SceneError:
+            raise
+        except Exception as exc:  # noqa: BLE001 (Tf.ErrorException, a stage of another layout)
+            raise SceneError(f"cannot read the USD stage to continue it "
+                             f"({type(exc).__name__}: {' '.join(str(exc).split())[:120]})",
+                             str(self.path)) from None
+        last = -1
+        for start, i in starts:
+            index = int(Path(info["assetPaths"][i].path).stem.split("_")[-1])
+            if start > keep_until_frame:
+                continue
+            chunk, _ = clips.read_chunk(self.folder, index, start)
+            self._closed.append(chunk)
+            self.end = max(self.end, start + chunk.count - 1)
+            last = max(last, index)
+        for old in self.folder.glob("chunk_*.usdc"):  # frames after keep_until_frame
+            try:
+                if int(old.stem.split("_")[-1]) > last:
+                    old.unlink()
+            except ValueError:
+                pass
+        if self._closed:
+            self._trim(self._closed.pop(), keep_until_frame)
+        for chunk in self._closed:
+            self._extend_range(chunk.field_range)
+        if self.end != keep_until_frame:
+            raise SceneError(f"the stage holds frames up to {self.end}, not up to the "
+                             f"checkpoint's frame {keep_until_frame}: it cannot be continued "
+                             f"whole", str(self.path))
+        return self
+
+    def _open_existing(self):
+        """Read the top-level layer of an existing stage and bind to it; its clips' (start,
+        asset index) pairs in order and the clips info."""
+        from pxr import Sdf
+
+        from ..errors import SceneError
+
+        root = Sdf.Layer.OpenAsAnonymous(str(self.path)) if self.path.is_file() else None
+        if root is None:
+            raise SceneError("cannot read the USD stage to continue it", str(self.path))
         world = root.GetPrimAtPath(f"/{root.defaultPrim or 'World'}")
         spec = world.nameChildren[0] if world is not None and world.nameChildren else None
         info = spec.GetInfo("clips").get("default") if spec and spec.HasInfo("clips") else None
@@ -130,20 +174,7 @@ class UsdWriter:
         triangles = indices[: 3 * count].reshape(-1, 3) - (n if thickness > 0 else 0)
         self._bind(root, str(spec.path), Layout(triangles, thickness),
                    data.get("colorField") or None, int(data.get("chunkFrames", 0)) or None)
-        starts = sorted((int(start), int(i)) for start, i in info["active"])
-        for start, i in starts:
-            index = int(Path(info["assetPaths"][i].path).stem.split("_")[-1])
-            if start > keep_until_frame:
-                (self.folder / clips.chunk_name(index)).unlink(missing_ok=True)
-                continue
-            chunk, _ = clips.read_chunk(self.folder, index, start)
-            self._closed.append(chunk)
-            self.end = max(self.end, start + chunk.count - 1)
-        if self._closed:
-            self._trim(self._closed.pop(), keep_until_frame)
-        for chunk in self._closed:
-            self._extend_range(chunk.field_range)
-        return self
+        return sorted((int(start), int(i)) for start, i in info["active"]), info
 
     def _trim(self, chunk, keep_until_frame: int) -> None:
         """Reopen the last kept chunk, without its frames after ``keep_until_frame``."""
@@ -194,6 +225,7 @@ class UsdWriter:
         self._open: clips.Chunk | None = None
         self._range = [np.inf, -np.inf]
         self.end = -1  # the last frame written
+        self._synced = 0  # chunks before this index are flushed to the disk
 
     # -- frames ------------------------------------------------------------------------------
     def add_frame(self, frame: int, time: float, step: int, positions: np.ndarray,
@@ -291,7 +323,7 @@ class UsdWriter:
         return self._closed + ([self._open] if self._open is not None and self._open.saved
                                else [])
 
-    def _write_top(self) -> None:
+    def _write_top(self, durable: bool = False) -> None:
         """The top-level stage with the clips of the saved chunks (beside, then renamed)."""
         from pxr import Sdf, Vt
 
@@ -306,15 +338,22 @@ class UsdWriter:
             "primPath": self.prim_path,
             "manifestAssetPath": Sdf.AssetPath(f"./{rel}/{clips.MANIFEST}")}})
         tmp = self.path.with_name(f".{self.path.stem}.partial{self.path.suffix}")
-        layer.Export(str(tmp))
-        clips.replace_file(tmp, self.path)
+        clips.export(layer, tmp, self.path, durable)
 
-    def save(self) -> None:
+    def save(self, durable: bool = False) -> None:
         """Save the open chunk (if it changed) and the top-level stage: on disk, the stage then
-        holds every frame so far."""
+        holds every frame so far. ``durable``: flushed to the disk as well (files and
+        folders), as before a checkpoint."""
         if self._open is not None and self._open.dirty:
-            self._open.save(self.folder)
-        self._write_top()
+            self._open.save(self.folder, durable)
+        self._write_top(durable)
+        if durable:
+            for chunk in self._closed:  # closed since the last durable save
+                if chunk.index >= self._synced:
+                    fsync_path(self.folder / clips.chunk_name(chunk.index))
+            self._synced = self._closed[-1].index + 1 if self._closed else 0
+            fsync_path(self.folder)
+            fsync_path(self.path.parent)
 
     def close(self) -> None:
         """Recolour (with ``color_field``), close the open chunk and save the stage."""

@@ -21,6 +21,9 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..errors import OutputError, SceneError
+from .safefile import fsync_path, is_usd_error, output_errors, remove_quietly
+
 CHUNK_BYTES = 4 * 2**20  # target size of a chunk [bytes]: ~25 frames of a 10k-triangle mesh
 MAX_CHUNK_FRAMES = 1000
 MANIFEST = "manifest.usda"
@@ -41,10 +44,26 @@ def replace_file(tmp: Path, target: Path) -> None:
     so that readers in the same process see the new content."""
     from pxr import Sdf
 
-    os.replace(tmp, target)
+    with output_errors(target):
+        os.replace(tmp, target)
     layer = Sdf.Layer.Find(str(target.resolve()))
     if layer is not None:
         layer.Reload(True)
+
+
+def export(layer, tmp: Path, target: Path, durable: bool = False) -> None:
+    """Write ``layer`` to ``tmp`` and rename it onto ``target`` (``fsync`` first when
+    ``durable``); a write error raises ``OutputError`` and leaves no ``tmp`` behind."""
+    try:
+        with output_errors(target):
+            if not layer.Export(str(tmp)):
+                raise OutputError(target, "OpenUSD could not write the layer")
+        if durable:
+            fsync_path(tmp)
+        replace_file(tmp, target)
+    except BaseException:
+        remove_quietly(tmp)
+        raise
 
 
 def _prim_specs(layer, prim_path: str):
@@ -74,9 +93,7 @@ def new_layer(prim_path: str, attributes: dict):
 def write_manifest(folder: Path, prim_path: str, attributes: dict) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     layer = new_layer(prim_path, attributes)
-    tmp = folder / f".{MANIFEST}.partial.usda"
-    layer.Export(str(tmp))
-    replace_file(tmp, folder / MANIFEST)
+    export(layer, folder / f".{MANIFEST}.partial.usda", folder / MANIFEST)
 
 
 @dataclass
@@ -94,7 +111,7 @@ class Chunk:
     field_range: tuple[float, float] | None = None
     color_range: tuple[float, float] | None = None
 
-    def save(self, folder: Path) -> None:
+    def save(self, folder: Path, durable: bool = False) -> None:
         """Write the open layer to its file (beside, then renamed), with its ranges."""
         from pxr import Gf
 
@@ -104,9 +121,8 @@ class Chunk:
                 data[key] = Gf.Vec2d(float(value[0]), float(value[1]))
         data["firstFrame"], data["frameCount"] = self.start, self.count
         self.layer.customLayerData = data
-        tmp = folder / f".{chunk_name(self.index)}.partial.usdc"
-        self.layer.Export(str(tmp))
-        replace_file(tmp, folder / chunk_name(self.index))
+        export(self.layer, folder / f".{chunk_name(self.index)}.partial.usdc",
+               folder / chunk_name(self.index), durable)
         self.saved, self.dirty = True, False
 
 
@@ -114,9 +130,16 @@ def read_chunk(folder: Path, index: int, start: int):
     """A closed chunk from its file: (Chunk without layer, its layer opened anonymously)."""
     from pxr import Sdf
 
-    layer = Sdf.Layer.OpenAsAnonymous(str(folder / chunk_name(index)))
+    path = folder / chunk_name(index)
+    try:
+        layer = Sdf.Layer.OpenAsAnonymous(str(path)) if path.is_file() else None
+    except Exception as exc:  # noqa: BLE001 (Tf.ErrorException: a damaged file)
+        if not is_usd_error(exc):
+            raise
+        layer = None
     if layer is None:
-        raise OSError(f"cannot open {folder / chunk_name(index)}")
+        raise SceneError("cannot read this chunk of the USD stage (missing or damaged): "
+                         "cannot continue the stage", str(path))
     data = dict(layer.customLayerData)
     chunk = Chunk(index, start, int(data.get("frameCount", 0)), None, True,
                   field_range=_pair(data.get(RANGE_KEY)),

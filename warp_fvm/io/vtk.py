@@ -28,7 +28,6 @@ written, so it lists only whole files.
 
 from __future__ import annotations
 
-import os
 import queue
 import threading
 import xml.etree.ElementTree as ET
@@ -36,6 +35,8 @@ import zlib
 from pathlib import Path
 
 import numpy as np
+
+from .safefile import atomic_write, fsync_path
 
 FRAME_DIR = "vtk"
 QUEUE_FRAMES = 4  # frames waiting for the background writer at most
@@ -133,13 +134,37 @@ class VtkWriter:
         self._header = None  # the XML before the appended data (fixed sizes: built once)
         self.entries: list[tuple[float, str]] = []  # (time [s], file relative to out_dir)
         self._saved = -1
-        self._worker = _Background(QUEUE_FRAMES) if background else None
+        self._unsynced: list[Path] = []  # files written since the last durable save
         if keep_until is not None and self.path.exists():
-            for time, file in read_pvd(self.path):
-                if time <= keep_until * (1 + 1e-12):
-                    self.entries.append((time, file))
-                else:
-                    (self.out_dir / file).unlink(missing_ok=True)
+            self._keep(keep_until)
+        self._worker = _Background(QUEUE_FRAMES) if background else None
+
+    def _keep(self, keep_until: float) -> None:
+        """Continue the series of ``self.path``: keep its entries up to ``keep_until`` [s],
+        delete every frame file after them (listed or not: a killed run may have written some
+        after its last save), and check that the kept ones end at ``keep_until``."""
+        from ..errors import SceneError
+
+        try:
+            listed = read_pvd(self.path)
+        except (OSError, ET.ParseError, TypeError, ValueError) as exc:
+            raise SceneError(f"cannot read the ParaView index to continue it ({exc})",
+                             str(self.path)) from None
+        for time, file in listed:
+            if time <= keep_until * (1 + 1e-12) and file == _frame_file(len(self.entries)):
+                self.entries.append((time, file))
+        if not self.entries or abs(self.entries[-1][0] - keep_until) > 1e-12 * abs(keep_until):
+            last = self.entries[-1][0] if self.entries else None
+            raise SceneError(f"the index lists frames up to t = {last} s, not up to the "
+                             f"checkpoint's t = {keep_until!r} s: it cannot be continued whole",
+                             str(self.path))
+        for path in (self.out_dir / FRAME_DIR).glob("frame_*.vtu"):
+            try:
+                index = int(path.stem.split("_")[-1])
+            except ValueError:
+                continue
+            if index >= len(self.entries):
+                path.unlink(missing_ok=True)
 
     def _xml(self, blocks: list) -> bytes:
         """The VTKFile header for the data blocks ``blocks`` (offsets from their sizes)."""
@@ -183,7 +208,7 @@ class VtkWriter:
                 else (lambda a: np.array(a, dtype="<f8")))
         data = [_lift(copy(positions) - self.rest), _lift(copy(velocities)), copy(energy_density),
                 copy(cauchy).reshape(-1, 9), copy(von_mises), copy(det_f)]
-        file = f"{FRAME_DIR}/frame_{len(self.entries):04d}.vtu"
+        file = _frame_file(len(self.entries))
         target = self.out_dir / file
         if self._worker is None:
             self._write(target, data)
@@ -199,32 +224,39 @@ class VtkWriter:
             header = self._xml(blocks)
             if self.compress == "none":
                 self._header = header
-        tmp = target.with_name(f".{target.name}.partial")
-        with open(tmp, "wb") as out:
+        def write(out):
             out.write(header)
             for block in blocks:
                 for part in block:
                     out.write(part)
             out.write(b"\n</AppendedData>\n</VTKFile>\n")
-        os.replace(tmp, target)
 
-    def save(self) -> None:
+        atomic_write(target, write)
+        self._unsynced.append(target)
+
+    def save(self, durable: bool = False) -> None:
         """(Re)write the ``.pvd`` index of the frames written so far, atomically (only when
-        frames were added since the last save), after the queued files are written."""
+        frames were added since the last save), after the queued files are written.
+        ``durable``: the frame files, the index and the folders flushed to the disk too."""
         if self._worker is not None:
             self._worker.wait()
-        if self._saved == len(self.entries):
-            return
-        root = ET.Element("VTKFile", type="Collection", version="0.1", byte_order="LittleEndian")
-        collection = ET.SubElement(root, "Collection")
-        for time, file in self.entries:
-            ET.SubElement(collection, "DataSet", timestep=repr(time), group="", part="0",
-                          file=file)
-        ET.indent(root)
-        tmp = self.path.with_name(f".{self.path.name}.partial")
-        ET.ElementTree(root).write(tmp, encoding="utf-8", xml_declaration=True)
-        os.replace(tmp, self.path)
-        self._saved = len(self.entries)
+        if self._saved != len(self.entries):
+            root = ET.Element("VTKFile", type="Collection", version="0.1",
+                              byte_order="LittleEndian")
+            collection = ET.SubElement(root, "Collection")
+            for time, file in self.entries:
+                ET.SubElement(collection, "DataSet", timestep=repr(time), group="", part="0",
+                              file=file)
+            ET.indent(root)
+            atomic_write(self.path, lambda f: ET.ElementTree(root).write(
+                f, encoding="utf-8", xml_declaration=True), durable=durable)
+            self._saved = len(self.entries)
+        if durable:
+            for path in self._unsynced:
+                fsync_path(path)
+            self._unsynced.clear()
+            fsync_path(self.out_dir / FRAME_DIR)
+            fsync_path(self.out_dir)
 
     def close(self) -> None:
         try:
@@ -232,6 +264,11 @@ class VtkWriter:
         finally:
             if self._worker is not None:
                 self._worker.close()
+
+
+def _frame_file(index: int) -> str:
+    """The file of the frame ``index`` relative to the run folder."""
+    return f"{FRAME_DIR}/frame_{index:04d}.vtu"
 
 
 def read_pvd(path: str | Path) -> list[tuple[float, str]]:

@@ -3,8 +3,16 @@
 ``record(sim, frames)`` gets the simulation at an output frame and its frames (one per variant);
 recorders with ``after_checks`` are called only once the frame passed the failure checks (a
 checkpoint never saves a failed state). ``flush()`` is called every few seconds of wall time,
-``interrupted(sim, frames)`` when the run is stopped, ``close()`` at the end. Each recorder
-serves one variant (``variant``) of a stacked simulation.
+``sync()`` before a checkpoint (every frame so far durable on disk), ``interrupted(sim,
+frames)`` when the run is stopped (``frames`` empty when it stopped between two frames, the
+state no longer that of the files), ``close()`` at the end. Each recorder serves one variant
+(``variant``) of a stacked simulation.
+
+The durability rule of checkpoints: ``CheckpointRecorder`` saves ``checkpoint.npz`` only after
+every other recorder's ``sync()`` made its files hold the checkpoint's frame (series.csv rows,
+the USD chunk and top-level stage, the VTU files and the .pvd index, all flushed to the disk),
+so after a kill at any moment each output holds at least the frames up to the last checkpoint,
+and resume cuts each back to exactly that frame.
 """
 
 from __future__ import annotations
@@ -37,6 +45,10 @@ class Recorder:
     def flush(self) -> None:
         pass
 
+    def sync(self) -> None:
+        """Make every frame recorded so far durable (flushed files, renamed into place)."""
+        self.flush()
+
     def interrupted(self, sim, frames) -> None:
         pass
 
@@ -57,6 +69,9 @@ class SeriesRecorder(Recorder):
 
     def record(self, sim, frames) -> None:
         self.writer.write(frames[self.variant])
+
+    def sync(self) -> None:
+        self.writer.sync()
 
     def close(self) -> None:
         self.writer.close()
@@ -112,6 +127,9 @@ class UsdRecorder(_MeshRecorder):
     def flush(self) -> None:
         self.writer.save()
 
+    def sync(self) -> None:
+        self.writer.save(durable=True)
+
     def close(self) -> None:
         self.writer.close()
 
@@ -140,26 +158,40 @@ class VtkRecorder(_MeshRecorder):
     def flush(self) -> None:
         self.writer.save()
 
+    def sync(self) -> None:
+        self.writer.save(durable=True)
+
     def close(self) -> None:
         self.writer.close()
 
 
 class CheckpointRecorder(Recorder):
-    """``checkpoint.npz`` every ``every`` output frames (and when interrupted at a frame)."""
+    """``checkpoint.npz`` every ``every`` output frames (and when interrupted at a frame), each
+    after ``outputs`` (the other recorders) are synced: the durability rule above. ``run_hash``:
+    that of the folder's run.json (``checkpoint.run_hash``)."""
 
     after_checks = True
 
-    def __init__(self, out_dir: Path, every: int, output_every: int):
+    def __init__(self, out_dir: Path, every: int, output_every: int, outputs=(),
+                 run_hash: str | None = None):
         super().__init__()
         self.out_dir, self.every, self.output_every = out_dir, every, output_every
+        self.outputs, self.run_hash = list(outputs), run_hash
+        self.saved_step: int | None = None
+
+    def save(self, sim) -> None:
+        for r in self.outputs:
+            r.sync()
+        ckpt.save_checkpoint(self.out_dir, sim, self.run_hash)
+        self.saved_step = sim.step_count
 
     def record(self, sim, frames) -> None:
         if (frames[0].step // self.output_every) % self.every == 0:
-            ckpt.save_checkpoint(self.out_dir, sim)
+            self.save(sim)
 
     def interrupted(self, sim, frames) -> None:
-        if frames and frames[0].step == sim.step_count:  # the state matches the files
-            ckpt.save_checkpoint(self.out_dir, sim)
+        if frames and frames[0].step == sim.step_count != self.saved_step:  # the files' frame
+            self.save(sim)
 
 
 class CallbackRecorder(Recorder):
