@@ -17,6 +17,7 @@ import numpy as np
 
 from ..errors import SceneError
 from ..core.mesh import TriMesh, build_mesh, signed_areas
+from .safefile import MAX_MESH_BYTES, check_regular
 
 log = logging.getLogger("warp_fvm")
 
@@ -48,10 +49,15 @@ def read_mesh_file(path: Path, source: str, key: str = "mesh.path") -> TriMesh:
                          key) from None
     if not path.exists():
         raise SceneError("no such mesh file", source, key, str(path))
+    check_regular(path, MAX_MESH_BYTES, what="mesh file", source=source, key=key,
+                  value=str(path))  # a FIFO would block meshio, /dev/zero fill the memory
     chatter = io.StringIO()  # meshio prints warnings (and may sys.exit) on bad files
     try:
         with contextlib.redirect_stdout(chatter), contextlib.redirect_stderr(chatter):
             mesh = meshio.read(path)
+    except MemoryError:
+        raise SceneError("the mesh file does not fit in this machine's memory", source, key,
+                         str(path)) from None
     except (Exception, SystemExit) as exc:  # meshio raises many types for unreadable files
         said = chatter.getvalue() if isinstance(exc, SystemExit) else str(exc)
         text = said.strip().removeprefix("Error:").strip() or type(exc).__name__
@@ -65,11 +71,27 @@ def read_mesh_file(path: Path, source: str, key: str = "mesh.path") -> TriMesh:
         kinds = sorted({c.type for c in mesh.cells}) or ["none"]
         raise SceneError(f"not a triangle mesh (cells: {', '.join(kinds)})", source, key,
                          str(path))
-    points = np.asarray(mesh.points, dtype=np.float64)
+    try:
+        points = np.asarray(mesh.points, dtype=np.float64).reshape(len(mesh.points), -1)
+    except (TypeError, ValueError, OverflowError):
+        raise SceneError("the points are not numbers", source, key, str(path)) from None
+    if points.shape[1] < 2:
+        raise SceneError("the points have fewer than 2 coordinates", source, key, str(path))
     if points.shape[1] > 2 and np.ptp(points[:, 2]) > 1e-9 * max(np.ptp(points[:, :2]), 1.0):
         raise SceneError("points are not in a plane z = const", source, key, str(path))
     triangles = np.concatenate(blocks).astype(np.int64)
-    sides = _line_sides(mesh)
+    if triangles.size and (triangles.min() < 0 or triangles.max() >= len(points)):
+        raise SceneError(f"triangle indices outside [0, {len(points) - 1}]", source, key,
+                         str(path))
+    try:
+        sides = _line_sides(mesh)
+    except (IndexError, ValueError, TypeError, KeyError) as exc:
+        raise SceneError(f"cannot read the sides of the mesh file ({type(exc).__name__})",
+                         source, key, str(path)) from None
+    for name, e in sides.items():
+        if e.ndim != 2 or e.shape[1] != 2 or e.min() < 0 or e.max() >= len(points):
+            raise SceneError(f"side {name!r} has indices outside [0, {len(points) - 1}]", source,
+                             key, str(path))
     used = np.unique(triangles)
     if len(used) < len(points):
         log.info("%s: %s: dropping %d vertices used by no triangle", source, key,

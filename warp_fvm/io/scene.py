@@ -8,6 +8,7 @@ for the schema.
 from __future__ import annotations
 
 import copy
+import math
 import re
 import tomllib
 from dataclasses import dataclass, field, replace
@@ -19,16 +20,20 @@ from ..core import mesh as meshlib
 from ..core.builder import SCHEMES, TractionLoad
 from ..core.materials import MODELS, PLANES, Material, material_class
 from ..core.precision import PRECISIONS
-from ..errors import SceneError
+from ..errors import SceneError, format_value
 from ..solvers import EXPLICIT_METHODS, METHODS
+from .layout import MAX_NAME_LENGTH, safe_name
+from .ranges import check_ranges
+from .safefile import MAX_SCENE_BYTES, read_regular
 from .schema import Table, apply_override
 
 SHAPES = ("rectangle", "triangles")
 DEFAULT_PRECISION = "mixed"  # state in float64, element work in float32 (docs/precision.md)
 BUILTIN_DIR = Path(__file__).resolve().parent.parent / "scenes"
 DEFAULT_SCENE = "cantilever_gravity"
-MAX_STEPS = 1e12
+MAX_STEPS = 2**31 - 1  # the device clock counts steps in an int32
 MAX_CELLS = 20_000_000  # rectangle cells (40M triangles: about 2.5 GB of device data)
+MAX_DEPTH = 32  # nesting of tables and arrays in a scene (the schema needs 5)
 
 
 @dataclass(frozen=True)
@@ -58,7 +63,10 @@ class Time:
 def stride_for_fps(dt: float, fps: float) -> int:
     """output_every giving the frame rate nearest ``fps`` [1/s] with step ``dt`` [s]: the
     nearest whole number of steps per frame, at least 1."""
-    return max(1, int(round(1.0 / (fps * dt))))
+    product = fps * dt
+    if not product > 0 or 1.0 / product > MAX_STEPS:  # (underflow: no more than the steps)
+        return MAX_STEPS
+    return max(1, int(round(1.0 / product)))
 
 
 LINEAR_SOLVERS = ("cg", "gmres")
@@ -137,8 +145,10 @@ def _read_mesh(t: Table) -> tuple[meshlib.TriMesh, tuple[float, float]]:
             return meshlib.rectangle(length, height, cells=cells, origin=origin, diagonal=diagonal), origin
         except SceneError as exc:
             raise SceneError(str(exc), t.source, None) from None
-    vertices = t.raw("vertices")
-    triangles = t.raw("triangles")
+    vertices = _number_rows(t, "vertices", "vertices are [x, y] pairs of numbers [m]",
+                            integer=False)
+    triangles = _number_rows(t, "triangles", "triangles are [i, j, k] triples of vertex "
+                             "indices", integer=True)
     sides = t.table("sides") or Table({}, t.key("sides"), t.source)
     sets = {}
     for name in sides.data:
@@ -158,6 +168,40 @@ def _read_mesh(t: Table) -> tuple[meshlib.TriMesh, tuple[float, float]]:
     return mesh, tuple(float(c) for c in mesh.vertices.min(axis=0))
 
 
+def _number_rows(t: Table, name: str, what: str, *, integer: bool):
+    """An inline mesh array, refused here when numpy would convert it silently or overflow:
+    an entry that is a string or a boolean, or a coordinate too large for a float (shapes and
+    the rest are checked by ``build_mesh``)."""
+    rows = t.raw(name)
+    if not isinstance(rows, list):
+        return rows
+    for i, row in enumerate(rows):
+        for x in row if isinstance(row, list) else (row,):
+            if isinstance(x, (bool, str, dict)):
+                kind = {bool: "a boolean", str: "a string", dict: "a table"}[type(x)]
+                raise SceneError(f"entry {i} = {format_value(row)[:40]} holds {kind}; "
+                                 f"{what}", t.source, t.key(name))
+            if not integer and isinstance(x, int) and abs(x) > 1e300:
+                raise SceneError(f"entry {i} holds a coordinate beyond 1e300", t.source,
+                                 t.key(name))
+    return rows
+
+
+def check_depth(data, source: str, limit: int = MAX_DEPTH) -> None:
+    """SceneError when tables and arrays nest more than ``limit`` levels (without recursion,
+    so any depth is refused cleanly)."""
+    stack = [(data, 0, ())]
+    while stack:
+        node, depth, path = stack.pop()
+        if depth > limit:
+            raise SceneError(f"nests tables and arrays more than {limit} levels deep", source,
+                             ".".join(map(str, path[:4])) + ("..." if len(path) > 4 else ""))
+        if isinstance(node, dict):
+            stack.extend((v, depth + 1, path + (k,)) for k, v in node.items())
+        elif isinstance(node, list):
+            stack.extend((v, depth + 1, path + (i,)) for i, v in enumerate(node))
+
+
 def _side(t: Table, mesh: meshlib.TriMesh) -> str:
     name = t.string("side")
     if name not in mesh.sides:
@@ -170,15 +214,21 @@ def _side(t: Table, mesh: meshlib.TriMesh) -> str:
 
 def parse_scene(data: dict, source: str = "<scene>", default_name: str = "scene") -> Scene:
     """Validate a scene given as a dict (as parsed from TOML)."""
+    check_depth(data, source)
     raw = copy.deepcopy(data)
     root = Table(data, "", source)
     name = root.string("name", default_name)
-    if not re.fullmatch(r"[A-Za-z0-9_.-]+", name):
-        raise root.error("name", "may hold only letters, digits, '_', '.' and '-'", name)
+    if not safe_name(name):
+        raise root.error("name", f"may hold only letters, digits, '_', '.' and '-', may not "
+                         f"start with '.' and has at most {MAX_NAME_LENGTH} characters "
+                         f"(it names the output files)", name)
     precision = root.choice("precision", tuple(PRECISIONS), DEFAULT_PRECISION)
     try:
         mesh, origin = _read_mesh(root.table("mesh", required=True))
-    except ValueError as exc:
+    except MemoryError:
+        raise SceneError("the mesh does not fit in this machine's memory", source,
+                         "mesh") from None
+    except (ValueError, OverflowError) as exc:
         if isinstance(exc, SceneError):
             raise
         raise SceneError(str(exc), source, "mesh") from None
@@ -269,9 +319,12 @@ def parse_scene(data: dict, source: str = "<scene>", default_name: str = "scene"
 
     probes = _probes(root, mesh)
     root.finish()
-    return Scene(name, source, precision, mesh, origin, material, time, gravity, tuple(fixed),
-                 tuple(tractions), stretch, velocity, probes[0][1], damping, integrator, dt_auto,
-                 scheme=scheme, damping_auto=damping_auto, raw=raw, probes=tuple(probes))
+    scene = Scene(name, source, precision, mesh, origin, material, time, gravity, tuple(fixed),
+                  tuple(tractions), stretch, velocity, probes[0][1], damping, integrator,
+                  dt_auto, scheme=scheme, damping_auto=damping_auto, raw=raw,
+                  probes=tuple(probes))
+    check_ranges(scene)
+    return scene
 
 
 
@@ -313,7 +366,7 @@ def check_steps(time: Time, source: str) -> None:
         raise SceneError(f"is shorter than one step (dt = {time.dt})", source, "time.duration",
                          time.duration)
     if time.duration / time.dt > MAX_STEPS:
-        raise SceneError(f"needs more than {MAX_STEPS:.0e} steps of dt = {time.dt}", source,
+        raise SceneError(f"needs more than {MAX_STEPS:,} steps of dt = {time.dt}", source,
                          "time.duration", time.duration)
 
 
@@ -334,7 +387,8 @@ def scene_description(path: str | Path) -> str:
     """The first sentence of a scene file's leading comment (its ``#`` lines before any key),
     on one line; "" without one."""
     words = []
-    for line in Path(path).read_text(encoding="utf-8").splitlines():
+    text = read_regular(path, MAX_SCENE_BYTES, what="scene file").decode("utf-8", "replace")
+    for line in text.splitlines():
         if not line.startswith("#"):
             break
         words += line.lstrip("#").split()
@@ -348,17 +402,22 @@ def load_scene(path: str | Path, overrides=(), *, usd_fps: float | None = None) 
     (``--usd-fps``) sets ``time.usd_fps`` in place of the file's ``time.output_every``."""
     path = resolve_scene_path(path)
     source = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
+    if not path.exists() and not path.is_symlink():
         raise SceneError(f"no such scene file (built-in scenes: {', '.join(builtin_scenes())})",
-                         source) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SceneError(f"cannot read scene file: {exc}", source) from None
+                         source)
+    data = read_regular(path, MAX_SCENE_BYTES, what="scene file")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise SceneError(f"cannot read scene file: not UTF-8 text ({exc.reason} at byte "
+                         f"{exc.start})", source) from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"invalid TOML: {exc}", source) from None
+    except RecursionError:
+        raise SceneError(f"invalid scene: tables and arrays nest more than {MAX_DEPTH} levels "
+                         f"deep", source) from None
     for assignment in overrides:
         apply_override(data, assignment)
     if usd_fps is not None:

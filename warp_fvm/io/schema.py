@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 import tomllib
 
 from ..errors import SceneError
@@ -129,9 +130,15 @@ class Table:
 def parse_toml_value(text: str):
     """A ``--set`` value as TOML (``1e5``, ``[28, 8]``, ``"x"``); a bare word is a string."""
     try:
-        return tomllib.loads(f"v = {text}")["v"]
+        parsed = tomllib.loads(f"v = {text}")
     except tomllib.TOMLDecodeError:
         return text
+    except RecursionError:
+        raise SceneError("nests arrays or tables too deeply", "--set", None, text) from None
+    return parsed["v"] if set(parsed) == {"v"} else text
+
+
+_CONTROL = re.compile(r"[\x00-\x08\x0a-\x1f\x7f]")  # all but the tab
 
 
 def apply_override(data: dict, assignment: str) -> None:
@@ -141,15 +148,28 @@ def apply_override(data: dict, assignment: str) -> None:
     if not sep or not key or any(not part for part in key.split(".")):
         raise SceneError("expected KEY=VALUE with a dotted KEY, e.g. material.young=1.5e5",
                          "--set", None, assignment)
+    if _CONTROL.search(assignment):
+        raise SceneError("may not contain a line break or another control character (one "
+                         "--set per key)", "--set", None, assignment)
     parts = key.split(".")
-    node = data
+    node, created = data, False
+
+    def no_array(depth: int) -> SceneError:
+        parent = ".".join(parts[:depth])
+        return SceneError(f"the scene has no [[{parent}]] to take entry {parts[depth]} of (an "
+                          f"array of tables must be in the scene file before --set can change "
+                          f"one of its entries)", "--set", ".".join(parts[: depth + 1]))
+
     for depth, part in enumerate(parts[:-1]):
         here = ".".join(parts[: depth + 1])
         if isinstance(node, list):
             if not part.isdigit() or int(part) >= len(node):
                 raise SceneError(f"no entry {part} (there are {len(node)})", "--set", here)
-            node = node[int(part)]
+            node, created = node[int(part)], False
         else:
+            if created and part.isdigit():
+                raise no_array(depth)
+            created = part not in node
             node = node.setdefault(part, {})
         if not isinstance(node, (dict, list)):
             raise SceneError("is not a table", "--set", here, node)
@@ -159,4 +179,6 @@ def apply_override(data: dict, assignment: str) -> None:
             raise SceneError(f"no entry {last} (there are {len(node)})", "--set", key)
         node[int(last)] = parse_toml_value(text.strip())
     else:
+        if created and last.isdigit():
+            raise no_array(len(parts) - 1)
         node[last] = parse_toml_value(text.strip())
