@@ -93,7 +93,7 @@ def test_usd_fps_flag_warns_when_dt_cannot_give_it(tmp_path, capsys):
     stage, _ = _open(out / "cantilever_gravity.usd")
     assert stage.GetTimeCodesPerSecond() == pytest.approx(1000 / 17)
     assert main(["run", "cantilever_gravity", "--out", str(out), "--no-plot", "--quiet",
-                 "--set", "time.duration=0.1", "--usd-fps", "50"]) == 0
+                 "--set", "time.duration=0.1", "--usd-fps", "50", "--overwrite"]) == 0
     assert "usd_fps" not in capsys.readouterr().err
     stage, _ = _open(out / "cantilever_gravity.usd")
     assert stage.GetTimeCodesPerSecond() == 50.0

@@ -25,23 +25,29 @@ or without one (a ``ModelBuilder``, a ``Solver`` and your own loop)::
     fields = wf.eval_fields(model, state_0)
 """
 
-from .core.builder import ModelBuilder, TractionLoad
-from .core.diagnostics import Frame
-from .core.fields import Fields, eval_fields
-from .core.materials import LogNeoHookean, Linear, Material, NeoHookean, StVK
-from .core.mesh import TriMesh, build_mesh, rectangle
-from .core.model import Model
-from .core.precision import PRECISIONS, Precision
-from .core.probes import Probe, probe_at
-from .core.state import Control, State
-from .errors import SceneError, SimulationFailure
-from .io.render import render
-from .io.scene import Scene, load_scene, parse_scene
-from .runtime import quiet
-from .sim.runner import ExecutionOptions, OutputOptions, RunControl, RunResult, resume_run, run_scene
-from .sim.simulation import Simulation
-from .solvers import (RK4, GatherSymplecticEuler, ImplicitEuler, ImplicitMidpoint, NewtonOptions,
-                      Solver, SymplecticEuler, Verlet, make_solver)
+# The names are imported on first use (PEP 562): ``import warp_fvm`` loads neither Warp nor
+# OpenUSD, so that the command line can install its signal handlers at once (cli/__init__.py).
+_EXPORTS = {
+    ".core.builder": ("ModelBuilder", "TractionLoad"),
+    ".core.diagnostics": ("Frame",),
+    ".core.fields": ("Fields", "eval_fields"),
+    ".core.materials": ("LogNeoHookean", "Linear", "Material", "NeoHookean", "StVK"),
+    ".core.mesh": ("TriMesh", "build_mesh", "rectangle"),
+    ".core.model": ("Model",),
+    ".core.precision": ("PRECISIONS", "Precision"),
+    ".core.probes": ("Probe", "probe_at"),
+    ".core.state": ("Control", "State"),
+    ".errors": ("SceneError", "SimulationFailure"),
+    ".io.render": ("render",),
+    ".io.scene": ("Scene", "load_scene", "parse_scene"),
+    ".runtime": ("quiet",),
+    ".sim.runner": ("ExecutionOptions", "OutputOptions", "RunControl", "RunResult",
+                    "resume_run", "run_scene"),
+    ".sim.simulation": ("Simulation",),
+    ".solvers": ("RK4", "GatherSymplecticEuler", "ImplicitEuler", "ImplicitMidpoint",
+                 "NewtonOptions", "Solver", "SymplecticEuler", "Verlet", "make_solver"),
+}
+_WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
 
 __all__ = ["PRECISIONS", "RK4", "Control", "ExecutionOptions", "Fields", "Frame",
            "GatherSymplecticEuler", "ImplicitEuler", "ImplicitMidpoint", "Linear",
@@ -51,4 +57,21 @@ __all__ = ["PRECISIONS", "RK4", "Control", "ExecutionOptions", "Fields", "Frame"
            "SymplecticEuler", "TractionLoad", "TriMesh", "Verlet", "build_mesh", "eval_fields",
            "load_scene", "make_solver", "parse_scene", "probe_at", "quiet", "rectangle",
            "render", "resume_run", "run_scene"]
+
+
+def __getattr__(name: str):
+    module = _WHERE.get(name)
+    if module is None:
+        raise AttributeError(f"module 'warp_fvm' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(module, __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))
+
+
 __version__ = "0.1.0"

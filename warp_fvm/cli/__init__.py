@@ -1,23 +1,36 @@
 """Command line: ``warp-fvm run SCENE [--device D] [--out DIR] [--set KEY=VALUE]...``.
 
 Commands: ``run``, ``resume``, ``sweep`` (``run.py``), ``render`` (``render.py``), ``scenes``.
-Exit codes: 0 success; 2 invalid input (one ``error:`` line naming file, key and value);
-3 the simulation failed (non-finite state or inverted triangle; frames so far are kept);
-130 interrupted (SIGINT or SIGTERM; frames so far are kept).
+Exit codes: 0 success; 2 invalid input (one ``error:`` line naming file, key and value; nothing
+written), a folder in use by another run or holding another run; 3 the simulation failed
+(non-finite state or inverted triangle; frames so far are kept); 4 an output could not be
+written (disk full, read-only file system, I/O error: one line naming the file; frames so far
+are kept, no partial file is left); 130 interrupted (SIGINT or SIGTERM, at any moment, also
+twice; frames so far are kept).
+
+The contract of stderr: the lines written there are ours (``error:``, ``warning:``,
+``info:``, ``progress:``), at most one ``error:`` line, never a traceback; Warp's native
+notices are folded into them (``console.py``), Python warnings become ``warning:`` lines.
+This module imports nothing heavy, so that the signal handlers are in place within
+milliseconds of the start (``warp_fvm.interrupts``).
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 
-from ..errors import SceneError
+from .. import interrupts
+from ..errors import OutputError, SceneError
 from . import render, run
-from .console import EXIT_INPUT, EXIT_INTERRUPTED, install_log_handler
+from .console import EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_OUTPUT, install_log_handler
 
 EPILOG = """\
-exit codes: 0 success; 2 invalid input (one 'error:' line); 3 the simulation
-failed (frames up to the failure are kept); 130 interrupted (Ctrl-C, SIGTERM).
+exit codes: 0 success; 2 invalid input (one 'error:' line), or an output folder
+in use by another run or holding another run; 3 the simulation failed (frames up
+to the failure are kept); 4 an output could not be written (disk full,
+read-only, I/O error); 130 interrupted (Ctrl-C, SIGTERM).
 'warp-fvm COMMAND --help' describes each command.
 
 examples:
@@ -25,6 +38,8 @@ examples:
   warp-fvm run traction_release --vtk --set time.duration=1.0
   warp-fvm render out/cantilever_gravity --steps 0,500,900
   warp-fvm resume out/cantilever_gravity"""
+
+EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, as a shell reports a pipe closed early
 
 COMMANDS = {"run": run.cmd_run, "resume": run.cmd_resume, "sweep": run.cmd_sweep,
             "scenes": run.cmd_scenes, "render": render.cmd_render}
@@ -59,14 +74,43 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    """Python warnings (numpy's RuntimeWarning, ...) as one ``warning:`` line on stderr."""
+    text = " ".join(str(message).split())
+    print(f"warning: {category.__name__}: {text}", file=sys.stderr)
+
+
 def main(argv=None) -> int:
-    args = parser().parse_args(argv)
-    install_log_handler(quiet=getattr(args, "quiet", False))
-    try:
-        return COMMANDS[args.command](args)
-    except SceneError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return EXIT_INPUT
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    """Run the command of ``argv`` (default: the command line); the exit code."""
+    with interrupts.installed(), warnings.catch_warnings():
+        warnings.showwarning = _one_line_warning
+        try:
+            args = parser().parse_args(argv)
+            install_log_handler(quiet=getattr(args, "quiet", False))
+            return COMMANDS[args.command](args)
+        except SceneError as err:
+            print(f"error: {err}", file=sys.stderr)
+            return EXIT_INPUT
+        except OutputError as err:
+            print(f"error: {err}", file=sys.stderr)
+            return EXIT_OUTPUT
+        except KeyboardInterrupt:
+            interrupts.closing()
+            names = "/".join(dict.fromkeys(interrupts.received())) or "SIGINT"
+            print(f"interrupted ({names}) before the run started; nothing was written",
+                  file=sys.stderr)
+            return EXIT_INTERRUPTED
+        except MemoryError:
+            interrupts.closing()
+            print("error: not enough memory for this run (a smaller mesh fits)",
+                  file=sys.stderr)
+            return EXIT_INPUT
+        except RecursionError:
+            interrupts.closing()
+            print("error: the input nests too deeply", file=sys.stderr)
+            return EXIT_INPUT
+        except BrokenPipeError:  # stdout closed early (warp-fvm scenes | head -1)
+            import os
+
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            return EXIT_BROKEN_PIPE

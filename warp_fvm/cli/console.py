@@ -10,16 +10,17 @@ a plain line every ``log_interval`` seconds (10 by default):
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
-import signal
 import sys
 import tempfile
 import time
 
+from .. import interrupts
 from ..errors import SceneError
 
-EXIT_OK, EXIT_INPUT, EXIT_FAILED, EXIT_INTERRUPTED = 0, 2, 3, 130
+EXIT_OK, EXIT_INPUT, EXIT_FAILED, EXIT_OUTPUT, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
 
 
 class StderrHandler(logging.Handler):
@@ -44,78 +45,84 @@ def install_log_handler(quiet: bool = False) -> None:
 CUDA_DRIVER_NOTICE = "Could not find or load the NVIDIA CUDA driver"
 
 
+@contextlib.contextmanager
+def native_stderr(lines: list):
+    """Capture what native code (Warp's) prints on file descriptor 2 while the block runs into
+    ``lines``; no signal cuts the block (the descriptor is always restored)."""
+    with interrupts.critical():
+        sys.stderr.flush()
+        saved = os.dup(2)
+        with tempfile.TemporaryFile() as captured:
+            os.dup2(captured.fileno(), 2)
+            try:
+                yield
+            finally:
+                os.dup2(saved, 2)
+                os.close(saved)
+                captured.seek(0)
+                lines += captured.read().decode("utf-8", "replace").splitlines()
+
+
 def init_warp(keep_cuda_notices: bool) -> None:
     """``wp.init()`` with what it prints on file descriptor 2 captured and passed on to stderr,
     less the missing-CUDA-driver notice unless ``keep_cuda_notices``."""
     import warp as wp
 
-    sys.stderr.flush()
-    saved = os.dup(2)
-    with tempfile.TemporaryFile() as captured:
-        os.dup2(captured.fileno(), 2)
-        try:
-            wp.init()
-        finally:
-            os.dup2(saved, 2)
-            os.close(saved)
-        captured.seek(0)
-        text = captured.read().decode("utf-8", "replace")
-    for line in text.splitlines():
+    lines: list[str] = []
+    with native_stderr(lines):
+        wp.init()
+    for line in lines:
         if keep_cuda_notices or CUDA_DRIVER_NOTICE not in line:
             print(line, file=sys.stderr)
 
 
 def select_device(name: str):
-    """The Warp device ``name``; SceneError (``--device``) when it is not available. Warp's
-    missing-driver notice is dropped for CPU runs (it does not concern them)."""
+    """The Warp device ``name``; SceneError (``--device``) when it is not available, with
+    Warp's own lines about it folded into that one line. Warp's missing-driver notice is
+    dropped for CPU runs (it does not concern them)."""
     import warp as wp
 
     from ..runtime import quiet
 
     quiet()
-    init_warp(keep_cuda_notices=name.startswith("cuda"))
-    try:
-        return wp.get_device(name)
-    except (RuntimeError, ValueError):
+    lines: list[str] = []
+    device = None
+    with native_stderr(lines):
+        wp.init()
+        try:
+            device = wp.get_device(name)
+        except (RuntimeError, ValueError):
+            pass
+    if device is None:
         names = ", ".join(d.alias for d in wp.get_devices())
-        raise SceneError(f"device not available (available: {names})", "--device", None,
-                         name) from None
-
-
-class StopFlag:
-    """SIGINT/SIGTERM ask the run to stop after the frame in progress; a second one stops now."""
-
-    def __init__(self):
-        self.signal = None
-
-    def __call__(self) -> bool:
-        return self.signal is not None
-
-    def handle(self, signum, _frame):
-        if self.signal is not None:
-            raise KeyboardInterrupt
-        self.signal = signal.Signals(signum).name
-
-    def __enter__(self):
-        self._previous = {s: signal.signal(s, self.handle) for s in (signal.SIGINT, signal.SIGTERM)}
-        return self
-
-    def __exit__(self, *exc):
-        for s, handler in self._previous.items():
-            signal.signal(s, handler)
+        said = next((ln.split(":", 1)[-1].strip() for ln in lines if ln.strip()), "")
+        why = f"; Warp says: {said}" if said else ""
+        raise SceneError(f"device not available (available: {names}{why})", "--device", None,
+                         name)
+    for line in lines:
+        if name.startswith("cuda") or CUDA_DRIVER_NOTICE not in line:
+            print(line, file=sys.stderr)
+    return device
 
 
 def report(result, source: str, quiet: bool = False, failure: str | None = None) -> int:
-    """Print the summary (unless quiet) and the failure or interruption line; the exit code.
-    ``failure``: the failure line's text after ``error: `` (default: from ``result.failure``)."""
+    """Print the summary (unless quiet) and the failure, write-error or interruption line; the
+    exit code. ``failure``: the failure line's text after ``error: `` (default: from
+    ``result.failure``)."""
     if not quiet:
         print(result.summary())
+    output_error = getattr(result, "output_error", None)
+    if output_error is not None:
+        print(f"error: {output_error} (the frames up to step {result.steps} are kept)",
+              file=sys.stderr)
+        return EXIT_OUTPUT
     if result.failure is not None:
         failure = failure or f"{source}: simulation failed at {result.failure}"
         print(f"error: {failure}", file=sys.stderr)
         return EXIT_FAILED
-    if result.interrupted:
-        print(f"interrupted at step {result.steps}; every completed frame is saved",
+    if result.interrupted or interrupts.requested():
+        names = "/".join(dict.fromkeys(interrupts.received())) or "SIGINT"
+        print(f"interrupted ({names}) at step {result.steps}; every completed frame is saved",
               file=sys.stderr)
         return EXIT_INTERRUPTED
     return EXIT_OK

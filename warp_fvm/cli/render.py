@@ -10,8 +10,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..core.fields import FIELDS
 from ..errors import SceneError
+
+FIELDS = ("energy", "von_mises", "det_f")  # core.fields.FIELDS (not imported: it loads Warp)
 
 DESCRIPTION = """\
 Draw frames of a run: the deformed mesh coloured by a field (with a colour

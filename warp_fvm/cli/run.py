@@ -5,8 +5,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from .. import interrupts
 from ..errors import SceneError
-from .console import EXIT_OK, Progress, StopFlag, report, select_device
+from .console import EXIT_OK, Progress, report, select_device
 
 RUN_DESCRIPTION = """\
 Simulate a scene and print a summary. Writes into DIR (default out/<name>):
@@ -16,7 +17,10 @@ Simulate a scene and print a summary. Writes into DIR (default out/<name>):
   energy.png     energies against time (unless --no-plot; needs matplotlib)
   run.json       scene and options, for 'warp-fvm resume' and 'warp-fvm render'
   vtk/, <name>.pvd  ParaView time series (with --vtk)
-Progress goes to stderr: a redrawn line on a terminal, else a line every 10 s."""
+Progress goes to stderr: a redrawn line on a terminal, else a line every 10 s.
+One run per folder: DIR is locked while the run writes (a second run there exits
+2 naming the holder), and a DIR holding another run is refused unless
+--overwrite, which deletes that run's files first (only those)."""
 
 
 SWEEP_DESCRIPTION = """\
@@ -50,8 +54,12 @@ def add_parsers(sub) -> None:
     run.add_argument("scene", nargs="?", default=DEFAULT_SCENE, metavar="SCENE",
                      help=f"scene file, or the name of a built-in scene (default: {DEFAULT_SCENE})")
     add_device_flags(run)
-    run.add_argument("--out", type=Path, default=None, metavar="DIR",
+    run.add_argument("--out", default=None, metavar="DIR",
                      help="output folder (default: out/<name>)")
+    run.add_argument("--overwrite", action="store_true",
+                     help="replace the run already in DIR: delete its files (run.json, "
+                          "series.csv, checkpoint.npz, energy.png, the USD stage and its clips, "
+                          "the VTU series, rendered frames; nothing else) before this run")
     run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a scene key by dotted path, the value parsed as TOML "
                           "(e.g. --set material.young=1.5e5 --set mesh.cells=[28,8]); repeatable")
@@ -99,7 +107,7 @@ def add_parsers(sub) -> None:
                        metavar="KEY=VALUE", help="override a scene key; a list value sweeps "
                        "(e.g. --set material.young=[1e5,2e5] --set mesh.cells=[[14,4],[28,8]]); "
                        "repeatable")
-    sweep.add_argument("--out", type=Path, default=None, metavar="DIR",
+    sweep.add_argument("--out", default=None, metavar="DIR",
                        help="output folder (default: out/<name>_sweep)")
     sweep.add_argument("--no-usd", action="store_true", help="write no USD stages")
     sweep.add_argument("--one-by-one", action="store_true",
@@ -108,8 +116,12 @@ def add_parsers(sub) -> None:
                             description="Continue the run in DIR (started with "
                                         "--checkpoint-every) from its last checkpoint, with the "
                                         "scene and output options recorded in DIR/run.json; "
-                                        "frames written after that checkpoint are dropped.")
-    resume.add_argument("dir", type=Path, metavar="DIR", help="the run's output folder")
+                                        "frames written after that checkpoint are dropped, so "
+                                        "that even after a hard kill the files end up equal to "
+                                        "those of an uninterrupted run. A run stopped before "
+                                        "its first checkpoint starts over. The checkpoint must "
+                                        "belong to DIR/run.json (exit 2 otherwise).")
+    resume.add_argument("dir", metavar="DIR", help="the run's output folder")
     add_device_flags(resume)
     sub.add_parser("scenes", help="list the built-in scenes",
                    description="List the scenes shipped with warp-fvm, each with the first "
@@ -119,14 +131,16 @@ def add_parsers(sub) -> None:
 
 def cmd_run(args) -> int:
     from ..core.fields import FIELDS
+    from ..io.checkpoint import MAX_THICKNESS
+    from ..io.layout import check_out_dir
     from ..io.scene import load_scene
     from ..sim.runner import ExecutionOptions, OutputOptions, RunControl, run_scene
 
     if args.checkpoint_every is not None and args.checkpoint_every < 1:
         raise SceneError("must be >= 1", "--checkpoint-every", None, args.checkpoint_every)
-    if not args.usd_thickness >= 0.0 or args.usd_thickness == float("inf"):
-        raise SceneError("must be a finite number >= 0 [m]", "--usd-thickness", None,
-                         args.usd_thickness)
+    if not 0.0 <= args.usd_thickness <= MAX_THICKNESS:
+        raise SceneError(f"must be a number in [0, {MAX_THICKNESS:g}] [m] (the stage's float32 "
+                         f"points hold ±T/2)", "--usd-thickness", None, args.usd_thickness)
     if args.usd_color not in ("none", *FIELDS):
         raise SceneError(f"unknown field (choose none, {', '.join(FIELDS)})", "--usd-color",
                          None, args.usd_color)
@@ -142,8 +156,8 @@ def cmd_run(args) -> int:
                          f"{scene.scheme}", "--assembly", None, "gather")
     if args.stepping == "resident":
         _check_resident(scene, args)
+    out = check_out_dir(args.out if args.out is not None else Path("out") / scene.name)
     device = select_device(args.device)
-    out = args.out if args.out is not None else Path("out") / scene.name
     progress = None if args.quiet else Progress()
     outputs = OutputOptions(usd=not args.no_usd, vtk=args.vtk, usd_thickness=args.usd_thickness,
                             usd_color=None if args.usd_color == "none" else args.usd_color,
@@ -151,11 +165,11 @@ def cmd_run(args) -> int:
     execution = ExecutionOptions(use_graph=False if args.no_graph else None,
                                  deterministic=args.deterministic, assembly=args.assembly,
                                  stepping=args.stepping)
-    with StopFlag() as stop:
-        result = run_scene(scene, device, out, outputs=outputs, execution=execution,
-                           control=RunControl(checkpoint_every=args.checkpoint_every,
-                                              should_stop=stop, on_frame=progress,
-                                              keep_frames=False))
+    result = run_scene(scene, device, out, outputs=outputs, execution=execution,
+                       control=RunControl(checkpoint_every=args.checkpoint_every,
+                                          should_stop=interrupts.requested, on_frame=progress,
+                                          keep_frames=False),
+                       overwrite=args.overwrite)
     if progress is not None:
         progress.close()
     return report(result, scene.source, args.quiet)
@@ -180,15 +194,16 @@ def _check_resident(scene, args) -> None:
 
 
 def cmd_sweep(args) -> int:
+    from ..io.layout import check_out_dir
     from ..sim.sweep import expand_sweep, run_sweep
 
     variants = expand_sweep(args.scene, args.overrides)
+    out = check_out_dir(args.out if args.out is not None
+                        else Path("out") / f"{variants[0][0].name}_sweep")
     device = select_device(args.device)
-    out = args.out if args.out is not None else Path("out") / f"{variants[0][0].name}_sweep"
-    with StopFlag() as stop:
-        result = run_sweep(variants, device, out, usd=not args.no_usd,
-                           use_graph=False if args.no_graph else None,
-                           one_by_one=args.one_by_one, should_stop=stop)
+    result = run_sweep(variants, device, out, usd=not args.no_usd,
+                       use_graph=False if args.no_graph else None,
+                       one_by_one=args.one_by_one, should_stop=interrupts.requested)
     failure = None
     if result.failure is not None:
         i, cause = result.failure
@@ -200,12 +215,13 @@ def cmd_sweep(args) -> int:
 def cmd_resume(args) -> int:
     from ..sim.runner import RunControl, resume_run
 
+    if not args.dir.strip():
+        raise SceneError("must name a run folder", "DIR", None, args.dir)
     device = select_device(args.device)
     progress = None if args.quiet else Progress()
-    with StopFlag() as stop:
-        result = resume_run(args.dir, device, use_graph=False if args.no_graph else None,
-                            control=RunControl(should_stop=stop, on_frame=progress,
-                                               keep_frames=False))
+    result = resume_run(args.dir, device, use_graph=False if args.no_graph else None,
+                        control=RunControl(should_stop=interrupts.requested, on_frame=progress,
+                                           keep_frames=False))
     if progress is not None:
         progress.close()
     return report(result, str(args.dir), args.quiet)
