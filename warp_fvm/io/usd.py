@@ -235,10 +235,13 @@ class UsdWriter:
         positions [n, 2] m, velocities [n, 2] m/s, energy density [T] J/m², and the
         ``color_field`` values [T] (needed unless it is ``energy``)."""
         Vt, lay = self._Vt, self.layout
-        if self._open is not None and self._open.count >= (self.chunk_frames or 1):
-            self._close_open()
         p = lay.fill(self._p, positions)  # reused buffers: Vt copies them
         energy = lay.per_face(energy_density)
+        if self.chunk_frames is None:  # (before the check: a reopened stage has an open chunk)
+            self.chunk_frames = clips.frames_per_chunk(
+                p.nbytes * 2 + energy.nbytes * (3 if self.color_field else 1))
+        if self._open is not None and self._open.count >= self.chunk_frames:
+            self._close_open()
         values = {"points": Vt.Vec3fArray.FromNumpy(p),
                   "extent": Vt.Vec3fArray.FromNumpy(lay.extent(p)),
                   "velocities": Vt.Vec3fArray.FromNumpy(lay.fill(self._v, velocities)),
@@ -249,9 +252,6 @@ class UsdWriter:
             per_face = lay.per_face(color_values)
             values[f"primvars:{COLOR_PRIMVARS[self.color_field]}"] = \
                 Vt.FloatArray.FromNumpy(per_face)
-        if self.chunk_frames is None:
-            self.chunk_frames = clips.frames_per_chunk(
-                p.nbytes * 2 + energy.nbytes * (3 if self.color_field else 1))
         if self._open is None:
             index = self._closed[-1].index + 1 if self._closed else 0
             self._open = clips.Chunk(index, int(frame),
