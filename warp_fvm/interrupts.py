@@ -23,13 +23,13 @@ import signal
 import threading
 from contextlib import contextmanager
 
-STARTUP, RUNNING, CLOSING = "startup", "running", "closing"
+EARLY, STARTUP, RUNNING, CLOSING = "early", "startup", "running", "closing"
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 class _State:
-    def __init__(self):
-        self.phase = STARTUP
+    def __init__(self, phase: str = STARTUP):
+        self.phase = phase
         self.depth = 0  # critical sections entered
         self.pending = False  # a stop-now signal came inside a critical section
         self.received: list[str] = []
@@ -41,7 +41,7 @@ _state = _State()
 def _handle(signum, _frame) -> None:
     s = _state
     s.received.append(signal.Signals(signum).name)
-    if s.phase == CLOSING or (s.phase == RUNNING and len(s.received) == 1):
+    if s.phase in (EARLY, CLOSING) or (s.phase == RUNNING and len(s.received) == 1):
         return  # closing: only counted; running: the loop stops after this frame
     if s.depth:
         s.pending = True
@@ -50,19 +50,37 @@ def _handle(signum, _frame) -> None:
     raise KeyboardInterrupt
 
 
+_early: dict = {}  # the handlers ``early()`` replaced
+
+
+def early() -> None:
+    """Count SIGINT and SIGTERM from now on, before ``installed()`` (which then stops at once if
+    one came): the command line calls this before it imports anything else."""
+    global _state
+    if threading.current_thread() is not threading.main_thread() or _early:
+        return
+    _state = _State(EARLY)
+    for sig in SIGNALS:
+        _early[sig] = signal.signal(sig, _handle)
+
+
 @contextmanager
 def installed():
     """Handle SIGINT and SIGTERM as described above while the block runs (in the main thread;
-    elsewhere nothing changes); the previous handlers are restored afterwards."""
+    elsewhere nothing changes); the previous handlers are restored afterwards. Signals
+    counted since ``early()`` stay counted: ``requested()`` tells the command to stop."""
     global _state
     if threading.current_thread() is not threading.main_thread():
         yield
         return
+    came = _state.received if _state.phase == EARLY else []
     _state = _State()
+    _state.received = list(came)  # (the command checks ``requested()`` first)
     previous = {}
     try:
         for sig in SIGNALS:
-            previous[sig] = signal.signal(sig, _handle)
+            old = signal.signal(sig, _handle)
+            previous[sig] = _early.pop(sig) if sig in _early else old
         yield
     finally:
         for sig, handler in previous.items():

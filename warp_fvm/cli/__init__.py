@@ -17,14 +17,20 @@ milliseconds of the start (``warp_fvm.interrupts``).
 
 from __future__ import annotations
 
-import argparse
+import os
 import sys
-import warnings
 
 from .. import interrupts
-from ..errors import OutputError, SceneError
-from . import render, run
-from .console import EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_OUTPUT, install_log_handler
+
+if os.path.basename(sys.argv[0]) in ("warp-fvm", "__main__.py"):  # run as the program
+    interrupts.early()  # first: a signal during the imports below is counted, not fatal
+
+import argparse  # noqa: E402
+import warnings  # noqa: E402
+
+from ..errors import OutputError, SceneError  # noqa: E402
+from . import render, run  # noqa: E402
+from .console import EXIT_INPUT, EXIT_INTERRUPTED, EXIT_OUTPUT, install_log_handler  # noqa: E402
 
 EPILOG = """\
 exit codes: 0 success; 2 invalid input (one 'error:' line), or an output folder
@@ -85,6 +91,9 @@ def main(argv=None) -> int:
     with interrupts.installed(), warnings.catch_warnings():
         warnings.showwarning = _one_line_warning
         try:
+            if interrupts.requested():  # a signal during the imports
+                interrupts.closing()
+                raise KeyboardInterrupt
             args = parser().parse_args(argv)
             install_log_handler(quiet=getattr(args, "quiet", False))
             return COMMANDS[args.command](args)
@@ -110,7 +119,5 @@ def main(argv=None) -> int:
             print("error: the input nests too deeply", file=sys.stderr)
             return EXIT_INPUT
         except BrokenPipeError:  # stdout closed early (warp-fvm scenes | head -1)
-            import os
-
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
             return EXIT_BROKEN_PIPE

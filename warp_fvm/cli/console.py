@@ -113,8 +113,8 @@ def report(result, source: str, quiet: bool = False, failure: str | None = None)
         print(result.summary())
     output_error = getattr(result, "output_error", None)
     if output_error is not None:
-        print(f"error: {output_error} (the frames up to step {result.steps} are kept)",
-              file=sys.stderr)
+        print(f"error: {output_error} (the run stopped at step {result.steps}; the frames "
+              f"written before are kept)", file=sys.stderr)
         return EXIT_OUTPUT
     if result.failure is not None:
         failure = failure or f"{source}: simulation failed at {result.failure}"

@@ -81,7 +81,11 @@ def _int_list(text: str | None, key: str) -> list[int] | None:
 def cmd_render(args) -> int:
     """Render as ``args`` asks (see ``add_parser``); returns the exit code 0."""
     from ..io.render import render
+    from ..runtime import quiet
+    from .console import init_warp
 
+    quiet()
+    init_warp(keep_cuda_notices=False)  # pictures are drawn on the CPU
     written = render(args.dir, frames=_int_list(args.frames, "--frames"),
                      steps=_int_list(args.steps, "--steps"), field=args.field, out=args.out,
                      animate=args.animate, fps=args.fps, stride=args.stride)

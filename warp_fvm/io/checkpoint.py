@@ -112,6 +112,19 @@ def read_run_info(out_dir: Path) -> dict:
     return info
 
 
+def scene_of_run(info: dict, out_dir: Path):
+    """The ``Scene`` of a run.json read by ``read_run_info`` (its mesh path relative to the
+    original scene file, ``source``); ``SceneError`` naming run.json when it is not valid."""
+    from .scene import parse_scene
+
+    run_file = str(Path(out_dir) / RUN_FILE)
+    try:
+        return parse_scene(info["scene"], info.get("source", run_file))
+    except SceneError as err:
+        raise SceneError(f"cannot read run.json: its scene is not valid ({err})",
+                         run_file) from None
+
+
 def _run_hash_of(out_dir: Path) -> str:
     return run_hash(read_run_info(out_dir))
 

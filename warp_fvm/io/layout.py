@@ -38,12 +38,15 @@ PATH_MAX = 3900  # bytes of the folder's absolute path (leaves room for the file
 
 
 # -- files a run owns --------------------------------------------------------------------------
-def _partial(name: str) -> list[str]:
+def _partial(name: str) -> re.Pattern:
+    """The partial files of ``name``: ``.NAME.partial``, ``.STEM.partial.SUFFIX`` (the USD writer
+    keeps the suffix last), and OpenUSD's own temporary file beside the one it writes
+    (``.STEM.partial.XXXXXX``)."""
     stem, dot, suffix = name.rpartition(".")
-    names = [f".{name}.partial"]
-    if dot:  # the USD writer keeps the suffix last: .N.partial.usd, .chunk_00000.usdc.partial.usdc
-        names += [f".{stem}.partial.{suffix}", f".{name}.partial.{suffix}"]
-    return names
+    if not dot:
+        stem, suffix = name, ""
+    tail = rf"(\.{re.escape(suffix)})?" if suffix else ""
+    return re.compile(rf"\.{re.escape(stem)}{tail}\.partial(\..+)?")
 
 
 def stage_names(folder: Path) -> set[str]:
@@ -73,17 +76,16 @@ def owned_files(folder: Path, names=()) -> list[Path]:
     exists in ``folder``; the lock file excluded."""
     folder = Path(folder)
     names = set(names) | stage_names(folder)
-    top = set(RUN_FILES) | {p for f in RUN_FILES for p in _partial(f)}
-    for n in names:
-        for f in (f"{n}.usd", f"{n}.pvd"):
-            top |= {f, *_partial(f)}
+    top = set(RUN_FILES) | {f"{n}.{ext}" for n in names for ext in ("usd", "pvd")}
+    partials = [_partial(f) for f in top]
     found = []
     try:
         entries = list(folder.iterdir())
     except OSError:
         return []
     for p in entries:
-        if p.name in top or PICTURE.fullmatch(p.name) or p.name.startswith(".energy.png"):
+        if p.name in top or PICTURE.fullmatch(p.name) or any(r.fullmatch(p.name)
+                                                                for r in partials):
             if not p.is_dir():
                 found.append(p)
     for sub, pattern in ([(folder / f"{n}_clips", re.compile(
@@ -117,11 +119,16 @@ def remove_run(folder: Path, names=(), keep=()) -> None:
             pass
 
 
+def is_partial(path: Path) -> bool:
+    """A file written beside its target before the rename (``.NAME.partial``...), which a
+    killed writer leaves behind; series.csv.partial, the live file of series.csv, is not."""
+    return path.name.startswith(".") and ".partial" in path.name
+
+
 def remove_partials(folder: Path, names=()) -> None:
-    """Delete the partial files a killed writer left (``.NAME.partial``...; series.csv.partial,
-    the live file of series.csv, is kept)."""
+    """Delete the partial files a killed writer left (``is_partial``)."""
     for p in owned_files(folder, names):
-        if p.name.startswith(".") and ".partial" in p.name:
+        if is_partial(p):
             remove_quietly(p)
 
 
@@ -186,12 +193,12 @@ def _alive(pid: int) -> bool:
 
 
 def _describe(holder: dict) -> str:
-    parts = [f"pid {holder.get('pid', '?')}", f"on {holder.get('host', '?')}"]
+    text = f"pid {holder.get('pid', '?')} on host {holder.get('host', '?')}"
     if holder.get("command"):
-        parts.append(f"'{holder['command']}'")
+        text += f", warp-fvm {holder['command']}"
     if holder.get("started"):
-        parts.append(f"since {holder['started']}")
-    return " ".join(parts)
+        text += f" since {holder['started']}"
+    return text
 
 
 class RunLock:

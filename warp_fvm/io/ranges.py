@@ -30,7 +30,7 @@ import numpy as np
 
 from ..core.mesh import signed_areas
 from ..core.precision import get_precision
-from ..errors import SceneError
+from ..errors import _NO_VALUE, SceneError
 
 MARGIN = 1e3
 
@@ -57,11 +57,12 @@ def check_ranges(scene) -> None:
     lo, hi = window(c)
     slo, shi = window(s)
     big = product_limit(c)
-    where = f'in precision = "{scene.precision}"'
-    wider = "" if scene.precision == "float64" else ' (precision = "float64" holds more)'
+    where = f'precision = "{scene.precision}"'
+    wider = "" if scene.precision == "float64" else '; "float64" holds more'
 
     def fail(key, value, text):
-        raise SceneError(f"{text} {where}{wider}", scene.source, key, value)
+        raise SceneError(f"{text} ({where}{wider})", scene.source, key,
+                         _NO_VALUE if value is None else value)
 
     def inside(x, a, b):
         return a <= x <= b
@@ -93,18 +94,18 @@ def check_ranges(scene) -> None:
     if not (inside(h_min, lo, hi) and inside(h_max, lo, hi) and a_min >= lo * lo):
         fail("mesh", None, f"edges of {_g(h_min)} to {_g(h_max)} m (smallest triangle "
              f"{_g(a_min)} m²): edge lengths must lie within [{_g(lo)}, {_g(hi)}] m")
-    if s != np.float64:  # the positions are stored in the state type
-        for shape in (X, x0):
-            r = shape.astype(s).astype(np.float64)
-            rounded = signed_areas(r, T)
-            bad = np.flatnonzero(~(np.abs(rounded - area) <= 0.5 * area))
-            if bad.size:
-                fail("mesh", None, f"triangle {bad[0]} (area {_g(area[bad[0]])} m²) does not "
-                     f"survive rounding its coordinates (up to {_g(reach)} m) to "
-                     f"{np.dtype(s).name}: move the body nearer the origin or refine less")
     stretch = np.asarray(scene.stretch)
     if not (inside(float(stretch.min()), slo, shi) and float(stretch.max()) <= shi):
         fail("initial.stretch", list(scene.stretch), f"must lie within [{_g(slo)}, {_g(shi)}]")
+    if s != np.float64:  # the positions are stored in the state type
+        for shape in (X, x0):
+            exact = signed_areas(shape, T)
+            rounded = signed_areas(shape.astype(s).astype(np.float64), T)
+            bad = np.flatnonzero(~(np.abs(rounded - exact) <= 0.5 * exact))
+            if bad.size:
+                fail("mesh", None, f"triangle {bad[0]} (area {_g(exact[bad[0]])} m²) does not "
+                     f"survive rounding its coordinates (up to {_g(reach)} m) to "
+                     f"{np.dtype(s).name}: move the body nearer the origin")
 
     dual = np.bincount(T.ravel(), np.repeat(area / 3.0, 3), mesh.vertex_count)
     mass = mat.density * dual

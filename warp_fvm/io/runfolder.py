@@ -17,8 +17,28 @@ import numpy as np
 
 from . import checkpoint as ckpt
 from ..errors import SceneError
-from .scene import Scene, parse_scene
+from .safefile import check_regular, is_usd_error
+from .scene import Scene
 from .usd import STEP_ATTR, TIME_ATTR
+
+
+MAX_STAGE_BYTES = 2**30  # the top-level layer (the frames are in its clips)
+
+
+def _check_clips(usd: Path) -> None:
+    """``SceneError`` when a chunk that the stage lists is missing (USD would compose the stage
+    without its frames, with a warning of its own on stderr)."""
+    from pxr import Sdf
+
+    root = Sdf.Layer.OpenAsAnonymous(str(usd))
+    world = root.GetPrimAtPath(f"/{root.defaultPrim or 'World'}") if root else None
+    for spec in world.nameChildren if world is not None else ():
+        info = spec.GetInfo("clips").get("default") if spec.HasInfo("clips") else None
+        for asset in (info or {}).get("assetPaths", []):
+            path = usd.parent / asset.path
+            if not path.is_file():
+                raise SceneError("a chunk of the USD stage is missing (the stage cannot be "
+                                 "read whole)", str(path))
 
 
 class RunFolder:
@@ -31,15 +51,25 @@ class RunFolder:
         if not self.path.is_dir():
             raise SceneError("no such run folder", str(self.path))
         info = ckpt.read_run_info(self.path)
-        self.scene: Scene = parse_scene(info["scene"],
-                                        info.get("source", str(self.path / ckpt.RUN_FILE)))
+        self.scene: Scene = ckpt.scene_of_run(info, self.path)
         self.options: dict = info.get("options", {})
         usd = self.path / f"{self.scene.name}.usd"
         if not usd.exists():
             raise SceneError("no USD stage to read frames from (was the run made with --no-usd?)",
                              str(usd))
-        self.stage = Usd.Stage.Open(str(usd))
-        prim = self.stage.GetDefaultPrim().GetChildren()[0]
+        check_regular(usd, MAX_STAGE_BYTES, what="USD stage")
+        try:
+            _check_clips(usd)
+            self.stage = Usd.Stage.Open(str(usd))
+            prim = self.stage.GetDefaultPrim().GetChildren()[0]
+        except SceneError:
+            raise
+        except Exception as exc:  # noqa: BLE001 (Tf.ErrorException, no prim: another file)
+            if not (is_usd_error(exc) or isinstance(exc, (AttributeError, IndexError,
+                                                          RuntimeError))):
+                raise
+            raise SceneError("cannot read the USD stage (not a stage of warp-fvm, or damaged)",
+                             str(usd)) from None
         mesh = UsdGeom.Mesh(prim)
         self._points, self._velocities = mesh.GetPointsAttr(), mesh.GetVelocitiesAttr()
         self._time, self._step = prim.GetAttribute(TIME_ATTR), prim.GetAttribute(STEP_ATTR)
@@ -96,7 +126,11 @@ class RunFolder:
 
     def _vertices(self, attr, frame: int) -> np.ndarray:
         values = np.array(attr.Get(self.time_codes[self.check_frame(frame)]), dtype=np.float64)
-        return values[: self.scene.mesh.vertex_count, :2]  # a slab's bottom layer is the mesh
+        n = self.scene.mesh.vertex_count
+        if values.ndim != 2 or values.shape[0] < n or values.shape[1] < 2:
+            raise SceneError(f"frame {frame} of the USD stage does not hold the {n} vertices of "
+                             f"the run's mesh (a stage of another run?)", str(self.path))
+        return values[:n, :2]  # a slab's bottom layer is the mesh
 
     def positions(self, frame: int) -> np.ndarray:
         """Positions x [m] at a frame, shape [vertex_count, 2] (from float32 samples)."""

@@ -52,6 +52,10 @@ def open_regular(path, limit: int, *, what: str, source: str | None = None,
     path = os.fspath(path)
     source = path if source is None else source
     try:
+        mode = os.stat(path).st_mode  # (a socket cannot be opened; say what it is)
+        if not stat.S_ISREG(mode):
+            raise SceneError(f"the {what} is {_kind(mode)}, not a regular file", source, key,
+                             value)
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
     except FileNotFoundError:
         raise SceneError(f"no such {what}", source, key, value) from None

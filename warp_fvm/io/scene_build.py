@@ -101,6 +101,9 @@ def resolve(scene: Scene) -> Scene:
         scene = replace(scene, damping=2.0 * omega, damping_auto=False)
     if scene.time.dt is not None:
         return scene
+    if fixed_mask(scene).all():
+        raise SceneError("'auto' needs a free vertex to set the step (every vertex is fixed)",
+                         scene.source, "time.dt", "auto")
     omega = scene_omega_max(scene)
     dt = scene.integrator.safety * stability.critical_dt(omega, scene.integrator.method)
     if not np.isfinite(dt):

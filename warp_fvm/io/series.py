@@ -17,6 +17,7 @@ from ..core.diagnostics import SERIES_COLUMNS, Frame
 from .safefile import atomic_write, output_errors
 
 HEADER = ",".join(SERIES_COLUMNS)
+_write = os.write  # (a name of this module, so that a test can make it fail)
 
 
 def probe_columns(prefixes) -> tuple[str, ...]:
@@ -65,8 +66,7 @@ class SeriesWriter:
             source = self.partial if self.partial.exists() else self.path
             kept = _kept_rows(source, len(columns), keep_until_step)
         text = ("\n".join([header] + kept) + "\n").encode("utf-8")
-        atomic_write(self.partial, lambda f: f.write(text),
-                     tmp=self.path.with_name(f".{self.path.name}.resume.partial"))
+        atomic_write(self.partial, lambda f: f.write(text))  # (via .series.csv.partial.partial)
         with output_errors(self.partial):
             self._fd = os.open(self.partial, os.O_WRONLY | os.O_APPEND)
         self._good = len(text)  # bytes of whole rows
@@ -80,7 +80,7 @@ class SeriesWriter:
         data = (format_row(frame) + "\n").encode("utf-8")
         with output_errors(self.partial):
             try:
-                written = os.write(self._fd, data)
+                written = _write(self._fd, data)
                 if written != len(data):  # a short write: the disk is full
                     raise OSError(28, os.strerror(28), str(self.partial))
             except OSError:

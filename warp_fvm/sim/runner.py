@@ -28,7 +28,7 @@ from .. import interrupts
 from ..errors import OutputError, SceneError, SimulationFailure
 from ..io import checkpoint as ckpt
 from ..io import layout
-from ..io.scene import Scene, parse_scene
+from ..io.scene import Scene
 from ..io.series import probe_columns
 from .advice import scene_warnings
 from .loop import close_all, run_loop
@@ -212,9 +212,11 @@ def _simulation(scene: Scene, device, **options) -> Simulation:
     """``Simulation(scene, device, ...)``; a model too large for the memory is an input error."""
     try:
         return Simulation(scene, device, **options)
-    except MemoryError:
+    except (MemoryError, RuntimeError) as exc:
+        if isinstance(exc, RuntimeError) and not str(exc).startswith("Failed to allocate"):
+            raise  # (Warp's words when a device allocation fails)
         raise SceneError(f"the model ({scene.mesh.triangle_count:,} triangles) does not fit in "
-                         f"this machine's memory", scene.source, "mesh") from None
+                         f"the memory of this machine or device", scene.source, "mesh") from None
 
 
 def run_options(outputs: OutputOptions, execution: ExecutionOptions,
@@ -235,13 +237,12 @@ def claim_folder(out_dir: Path, name: str, overwrite: bool) -> None:
     if (out_dir / "sweep.csv").exists():
         raise SceneError("holds a sweep (sweep.csv): choose another output folder",
                          str(out_dir))
-    existing = layout.holds_run(out_dir, [name])
+    existing = [p for p in layout.holds_run(out_dir, [name]) if not layout.is_partial(p)]
     if existing and not overwrite:
         raise SceneError(f"holds another run ({', '.join(p.name for p in existing[:3])}"
                          f"{', ...' if len(existing) > 3 else ''}): resume it, replace it with "
                          f"--overwrite, or choose another folder", str(out_dir))
-    if existing:
-        layout.remove_run(out_dir, [name])
+    layout.remove_run(out_dir, [name])  # (and the partial files a killed run left)
 
 
 def run_scene(scene: Scene, device=None, out_dir: str | Path | None = None, *,
@@ -301,12 +302,7 @@ def resume_run(out_dir: str | Path, device=None, *, use_graph: bool | None = Non
         lock.acquire()
     try:
         info = ckpt.read_run_info(out_dir)
-        run_file = str(out_dir / ckpt.RUN_FILE)
-        try:
-            scene = parse_scene(info["scene"], info.get("source", run_file))
-        except SceneError as err:
-            raise SceneError(f"cannot read run.json: its scene is not valid ({err})",
-                             run_file) from None
+        scene = ckpt.scene_of_run(info, out_dir)
         options = info.get("options", {})
         sim = _simulation(scene, device, use_graph=use_graph,
                           deterministic=options.get("deterministic", False),
