@@ -22,8 +22,8 @@ import sys
 
 from .. import interrupts
 
-if os.path.basename(sys.argv[0]) in ("warp-fvm", "__main__.py"):  # run as the program
-    interrupts.early()  # first: a signal during the imports below is counted, not fatal
+if os.path.basename(sys.argv[0]) == "warp-fvm":  # the console script (python -m warp_fvm:
+    interrupts.early()  # __main__.py): first, a signal during the imports below is counted
 
 import argparse  # noqa: E402
 import warnings  # noqa: E402
@@ -67,8 +67,16 @@ def version() -> str:
             f"Python {sys.version.split()[0]})")
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """argparse with its usage errors as one ``error:`` line (exit 2), like every other."""
+
+    def error(self, message):
+        self.exit(EXIT_INPUT, f"error: {self.prog}: {' '.join(message.split())} (see "
+                              f"'{self.prog} --help')\n")
+
+
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = OneLineParser(
         prog="warp-fvm",
         description="Dynamic hyperelastic solids in 2D: vertex-centred finite volumes on\n"
                     "triangle meshes, Saint Venant-Kirchhoff, NVIDIA Warp kernels.",
@@ -106,8 +114,10 @@ def main(argv=None) -> int:
         except KeyboardInterrupt:
             interrupts.closing()
             names = "/".join(dict.fromkeys(interrupts.received())) or "SIGINT"
-            print(f"interrupted ({names}) before the run started; nothing was written",
-                  file=sys.stderr)
+            what = ("the folder is as consistent as before: resume it again"
+                    if list(argv if argv is not None else sys.argv[1:])[:1] == ["resume"]
+                    else "nothing was written")
+            print(f"interrupted ({names}) before the run started; {what}", file=sys.stderr)
             return EXIT_INTERRUPTED
         except MemoryError:
             interrupts.closing()

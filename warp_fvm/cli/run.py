@@ -215,8 +215,11 @@ def cmd_sweep(args) -> int:
 def cmd_resume(args) -> int:
     from ..sim.runner import RunControl, resume_run
 
+    from ..io.layout import check_out_dir
+
     if not args.dir.strip():
         raise SceneError("must name a run folder", "DIR", None, args.dir)
+    check_out_dir(args.dir, "DIR")  # (writable: a resume writes there)
     device = select_device(args.device)
     progress = None if args.quiet else Progress()
     result = resume_run(args.dir, device, use_graph=False if args.no_graph else None,

@@ -36,8 +36,10 @@ def render(run_dir: str | Path, *, frames: list[int] | None = None,
     except ImportError:
         raise SceneError("rendering needs matplotlib (pip install 'warp-fvm[charts]')") from None
     from ..runtime import quiet
+    from .layout import check_out_dir
     from .plots import FramePainter, check_animation, write_animation
     from .runfolder import RunFolder
+    from .safefile import output_errors
 
     if animate is not None:
         check_animation(animate)
@@ -56,12 +58,14 @@ def render(run_dir: str | Path, *, frames: list[int] | None = None,
         animated = list(range(0, n, stride))
         if animated[-1] != n - 1:
             animated.append(n - 1)
+    out = run_dir if out is None else check_out_dir(out, "--out")
     painter = FramePainter(run_folder, chosen + animated, field)
-    out = run_dir if out is None else Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    with output_errors(out):
+        out.mkdir(parents=True, exist_ok=True)
     if animate is not None and not os.path.dirname(str(animate)):
         animate = out / str(animate)
     written = [painter.png(k, out / f"frame_{k:04d}_{field}.png") for k in chosen]
     if animate is not None:
-        written.append(write_animation(animate, [painter.rgb(k) for k in animated], fps))
+        with output_errors(animate):
+            written.append(write_animation(animate, [painter.rgb(k) for k in animated], fps))
     return written

@@ -65,6 +65,13 @@ class SeriesWriter:
         if keep_until_step is not None:
             source = self.partial if self.partial.exists() else self.path
             kept = _kept_rows(source, len(columns), keep_until_step)
+            last = int(kept[-1].split(",", 1)[0]) if kept else None
+            if last != keep_until_step:
+                from ..errors import SceneError
+
+                raise SceneError(f"the series holds rows up to step {last}, not up to the "
+                                 f"checkpoint's step {keep_until_step}: it cannot be continued "
+                                 f"whole", str(source))
         text = ("\n".join([header] + kept) + "\n").encode("utf-8")
         atomic_write(self.partial, lambda f: f.write(text))  # (via .series.csv.partial.partial)
         with output_errors(self.partial):
