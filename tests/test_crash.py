@@ -41,12 +41,18 @@ def _start(what, out):
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
 
 
-def _kill_later(proc, out, delay, after_start=True):
-    """SIGKILL ``proc`` ``delay`` seconds after its run.json appears (or after its start)."""
-    deadline = time.time() + 60
-    while after_start and not (out / "run.json").exists() and proc.poll() is None:
+def _kill_later(proc, out, delay=0.0, rows=None):
+    """SIGKILL ``proc`` once series.csv.partial has ``rows`` lines (when given), then
+    ``delay`` seconds later."""
+    partial, deadline = out / "series.csv.partial", time.time() + 60
+    while rows is not None and proc.poll() is None:
         assert time.time() < deadline
-        time.sleep(0.005)
+        try:
+            if partial.read_bytes().count(b"\n") > rows:
+                break
+        except FileNotFoundError:
+            pass
+        time.sleep(0.003)
     time.sleep(delay)
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=60)
@@ -71,7 +77,7 @@ def _flat(path):
 
 
 def _same_outputs(ref, out):
-    """Every output of ``out`` equals that of ``ref`` byte for byte (the USD stage compared
+    """Every output of ``out`` equals that of ``ref`` byte for byte (the USD stage also
     flattened: its composed frames), and nothing else is left in ``out``."""
     assert (out / "series.csv").read_bytes() == (ref / "series.csv").read_bytes()
     assert (out / "cantilever_gravity.pvd").read_bytes() == \
@@ -82,6 +88,11 @@ def _same_outputs(ref, out):
         assert (out / "vtk" / name).read_bytes() == (ref / "vtk" / name).read_bytes(), name
     clips = sorted(os.listdir(ref / "cantilever_gravity_clips"))
     assert sorted(os.listdir(out / "cantilever_gravity_clips")) == clips
+    for name in clips:
+        assert (out / "cantilever_gravity_clips" / name).read_bytes() == \
+            (ref / "cantilever_gravity_clips" / name).read_bytes(), name
+    assert (out / "cantilever_gravity.usd").read_bytes() == \
+        (ref / "cantilever_gravity.usd").read_bytes()
     assert _flat(out / "cantilever_gravity.usd") == _flat(ref / "cantilever_gravity.usd")
     assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in ref.iterdir())
 
@@ -100,16 +111,16 @@ def test_sigkill_at_a_random_moment_then_resume_equals_uninterrupted(seed, refer
                                                                      tmp_path):
     rng = random.Random(seed)
     out = tmp_path / "run"
-    _kill_later(_start("run", out), out, rng.uniform(0.0, 1.0))
+    _kill_later(_start("run", out), out, rng.uniform(0.0, 0.02), rows=rng.randint(1, 240))
     if seed == 4:  # the resume is killed too
-        _kill_later(_start("resume", out), out, rng.uniform(0.3, 1.5), after_start=False)
+        _kill_later(_start("resume", out), out, rng.uniform(0.3, 1.5))
     _finish(out)
     _same_outputs(reference, out)
 
 
 def test_sigkill_during_start_up_then_run_again(reference, tmp_path):
-    """Killed before or while it writes run.json: a stale lock at most; running again takes it
-    over with a warning (or resumes, if run.json made it)."""
+    """Killed as soon as its folder exists (the lock, run.json under way): running again takes
+    the lock over with a warning (or resumes, if run.json made it)."""
     out = tmp_path / "run"
     proc = _start("run", out)
     while not out.exists() and proc.poll() is None:

@@ -44,9 +44,9 @@ def test_a_second_run_into_a_locked_folder_exits_2_naming_the_holder(tmp_path, c
     while not (partial.exists() and partial.read_text().count("\n") > 3):
         assert time.time() < deadline and first.poll() is None
         time.sleep(0.05)
-    for argv in (["run", "free_compressed", "--out", str(out), "--overwrite", *SHORT],
-                 ["run", "cantilever_gravity", "--out", str(out), *SHORT],
-                 ["resume", str(out), "--quiet"]):
+    for argv in (["run", "cantilever_gravity", "--out", str(out), *SHORT],
+                 ["resume", str(out), "--quiet"],
+                 ["run", "free_compressed", "--out", str(out), "--overwrite", *SHORT]):
         assert main(argv) == 2
         line = _err_line(capfd)
         assert f"{out}: is in use by another run (pid {first.pid} on host " in line, line

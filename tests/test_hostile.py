@@ -100,6 +100,16 @@ def test_hostile_flags_exit_2_with_one_line(args, words, tmp_path, capfd):
     assert not out.exists()
 
 
+@pytest.mark.parametrize("argv", [["run", "--bogus"], ["frob"], [],
+                                  ["run", "--usd-thickness", "thick"]])
+def test_usage_errors_are_one_line(argv, capfd):
+    with pytest.raises(SystemExit) as exit_:
+        main(argv)
+    assert exit_.value.code == 2
+    lines = _contract(capfd, 2, 2)
+    assert len(lines) == 1 and lines[0].startswith("error: warp-fvm") and "--help" in lines[0]
+
+
 def test_cuda_without_a_gpu_gives_one_line_without_warp_noise(tmp_path):
     """Warp's own lines about the missing driver are folded into ours (a subprocess: they are
     printed by native code on file descriptor 2)."""
