@@ -149,11 +149,28 @@ def _ours(stderr):
     return lines
 
 
-@pytest.mark.parametrize("sig, delay", [(signal.SIGTERM, 0.06), (signal.SIGINT, 0.3),
-                                        (signal.SIGTERM, 0.8)])
+def _catches_sigterm(pid):
+    """Whether the process has a handler for SIGTERM (/proc/PID/status, SigCgt): warp-fvm's
+    own, installed as it starts (the interpreter's start-up before it is the one window left
+    to the default action; on a loaded machine it lasts longer than the few milliseconds it
+    takes otherwise)."""
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            mask = next(int(ln.split()[1], 16) for ln in f if ln.startswith("SigCgt:"))
+    except (OSError, StopIteration):
+        return False
+    return bool(mask & (1 << (signal.SIGTERM - 1)))
+
+
+@pytest.mark.parametrize("sig, delay", [(signal.SIGTERM, 0.0), (signal.SIGINT, 0.2),
+                                        (signal.SIGTERM, 0.7)])
 def test_signal_during_start_up_exits_130_with_a_message(sig, delay, tmp_path):
     out = tmp_path / "run"
     proc = _cli(out)
+    deadline = time.time() + 30
+    while not _catches_sigterm(proc.pid) and proc.poll() is None:
+        assert time.time() < deadline
+        time.sleep(0.001)
     time.sleep(delay)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)
@@ -179,9 +196,12 @@ def test_two_signals_a_few_ms_apart_keep_every_output_whole(reference_cli, tmp_p
     closing: the USD stage is renamed into place and resume completes the run exactly."""
     out = tmp_path / "run"
     proc = _cli(out)
-    while not (out / "series.csv.partial").exists() and proc.poll() is None:
-        time.sleep(0.005)
-    time.sleep(0.4)
+    partial, deadline = out / "series.csv.partial", time.time() + 60
+    while proc.poll() is None:  # a few frames into the run (of 250)
+        assert time.time() < deadline
+        if partial.exists() and partial.read_bytes().count(b"\n") > 5:
+            break
+        time.sleep(0.003)
     proc.send_signal(signal.SIGINT)
     time.sleep(0.002)
     proc.send_signal(signal.SIGINT)

@@ -264,3 +264,44 @@ def test_the_output_path_is_checked_before_the_run(kind, tmp_path, capfd):
             subprocess.run(["umount", str(tmp_path / "ro")])
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
         ["f"] + (["ro"] if kind == "read_only" else []))
+
+
+@pytest.fixture(scope="module")
+def with_vtk(tmp_path_factory):
+    out = tmp_path_factory.mktemp("vtk") / "run"
+    assert main(["run", "free_compressed", "--out", str(out), "--quiet", "--vtk", "--no-plot",
+                 "--checkpoint-every", "2", "--set", "time.duration=0.05"]) == 0
+    return out
+
+
+def _fifo(path):
+    path.unlink()
+    os.mkfifo(path)
+
+
+DAMAGE = {
+    "series_fifo": (lambda o: _fifo(o / "series.csv"), "the series is a FIFO"),
+    "series_cut": (lambda o: (o / "series.csv").write_text("step,time\n0,0"),
+                   "the series holds no rows, not up to the checkpoint's step"),
+    "pvd_fifo": (lambda o: _fifo(o / "free_compressed.pvd"), "the ParaView index is a FIFO"),
+    "pvd_garbage": (lambda o: (o / "free_compressed.pvd").write_text("garbage"),
+                    "cannot read the ParaView index to continue it"),
+    "stage_garbage": (lambda o: (o / "free_compressed.usd").write_bytes(os.urandom(300)),
+                      "cannot read the USD stage to continue it"),
+    "chunk_garbage": (lambda o: (o / "free_compressed_clips" / "chunk_00000.usdc")
+                      .write_bytes(os.urandom(3000)), "cannot read this chunk"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(DAMAGE))
+def test_resume_refuses_outputs_it_cannot_continue_whole(case, with_vtk, tmp_path, capfd):
+    """Outputs replaced by a FIFO, cut short or damaged: exit 2 naming the file, never a hang,
+    a traceback or a stage with a gap."""
+    damage, words = DAMAGE[case]
+    out = tmp_path / "run"
+    shutil.copytree(with_vtk, out)
+    damage(out)
+    assert main(["resume", str(out), "--quiet"]) == 2
+    line = _err_line(capfd)
+    assert line.startswith(f"error: {out}/") and words in line, line
+    assert not (out / ".warp-fvm.lock").exists()

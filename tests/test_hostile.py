@@ -159,6 +159,25 @@ def test_a_warp_allocation_failure_is_an_input_error(tmp_path, capfd, monkeypatc
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.parametrize("args, words", [
+    (["--animate", "a.gif", "--fps", "1e-300"], "--fps: 1e-300: must be between 0.001 and 1000"),
+    (["--animate", "a.gif", "--fps", "inf"], "--fps: inf: must be between"),
+    (["--animate", "/nonexistent/c.gif"], '--animate: "/nonexistent/c.gif": its folder does '
+                                          'not exist'),
+    (["--out", "{out}/series.csv"], "exists and is not a folder"),
+])
+def test_hostile_render_flags_exit_2(args, words, tmp_path, capfd):
+    pytest.importorskip("matplotlib")
+    pytest.importorskip("imageio")
+    out = tmp_path / "o"
+    assert main(["run", "free_compressed", "--out", str(out), "--quiet", "--no-plot",
+                 "--set", "time.duration=0.02"]) == 0
+    capfd.readouterr()
+    code = main(["render", str(out), *[a.format(out=out) for a in args]])
+    lines = _contract(capfd, code, 2)
+    assert len(lines) == 1 and words.format(out=out) in lines[0], lines
+
+
 def test_render_of_damaged_stages_exits_2(tmp_path, capfd):
     out = tmp_path / "o"
     assert main(["run", "free_compressed", "--out", str(out), "--quiet", "--no-plot",

@@ -114,10 +114,11 @@ def main(argv=None) -> int:
         except KeyboardInterrupt:
             interrupts.closing()
             names = "/".join(dict.fromkeys(interrupts.received())) or "SIGINT"
-            what = ("the folder is as consistent as before: resume it again"
-                    if list(argv if argv is not None else sys.argv[1:])[:1] == ["resume"]
-                    else "nothing was written")
-            print(f"interrupted ({names}) before the run started; {what}", file=sys.stderr)
+            command = list(argv if argv is not None else sys.argv[1:])[:1]
+            what = {"run": " before the run started; nothing was written",
+                    "resume": " before the resumed run started; the folder can be resumed "
+                              "again"}.get(command[0] if command else "", "")
+            print(f"interrupted ({names}){what}", file=sys.stderr)
             return EXIT_INTERRUPTED
         except MemoryError:
             interrupts.closing()

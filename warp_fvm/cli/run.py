@@ -147,6 +147,8 @@ def cmd_run(args) -> int:
     if args.usd_fps is not None and not (0.0 < args.usd_fps < float("inf")):
         raise SceneError("must be a finite number > 0 [frames per simulated second]",
                          "--usd-fps", None, args.usd_fps)
+    if not str(args.scene).strip():
+        raise SceneError("must name a scene file or a built-in scene", "SCENE", None, args.scene)
     scene = load_scene(args.scene, args.overrides, usd_fps=args.usd_fps)
     if args.assembly == "gather" and scene.integrator.method != "symplectic_euler":
         raise SceneError(f"is implemented for symplectic_euler only, not "

@@ -11,6 +11,7 @@ from pathlib import Path
 
 from ..core.fields import FIELDS
 from ..errors import SceneError
+from .layout import check_out_dir
 
 
 def render(run_dir: str | Path, *, frames: list[int] | None = None,
@@ -29,20 +30,24 @@ def render(run_dir: str | Path, *, frames: list[int] | None = None,
         raise SceneError(f"unknown field (choose {', '.join(FIELDS)})", "--field", None, field)
     if stride < 1:
         raise SceneError("must be >= 1", "--stride", None, stride)
-    if not fps > 0:
-        raise SceneError("must be > 0", "--fps", None, fps)
+    if not 1e-3 <= fps <= 1e3:
+        raise SceneError("must be between 0.001 and 1000 frames per second", "--fps", None, fps)
     try:
         import matplotlib  # noqa: F401
     except ImportError:
         raise SceneError("rendering needs matplotlib (pip install 'warp-fvm[charts]')") from None
     from ..runtime import quiet
-    from .layout import check_out_dir
     from .plots import FramePainter, check_animation, write_animation
     from .runfolder import RunFolder
     from .safefile import output_errors
 
     if animate is not None:
         check_animation(animate)
+        folder = os.path.dirname(str(animate))
+        if folder:
+            check_out_dir(folder, "--animate")
+            if not os.path.isdir(folder):
+                raise SceneError("its folder does not exist", "--animate", None, str(animate))
     quiet()
     run_dir = Path(run_dir)
     run_folder = RunFolder(run_dir)

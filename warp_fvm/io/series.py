@@ -14,7 +14,9 @@ import os
 from pathlib import Path
 
 from ..core.diagnostics import SERIES_COLUMNS, Frame
-from .safefile import atomic_write, output_errors
+from .safefile import atomic_write, output_errors, read_regular
+
+MAX_SERIES_BYTES = 16 * 2**30  # a series read back by resume (10^8 rows)
 
 HEADER = ",".join(SERIES_COLUMNS)
 _write = os.write  # (a name of this module, so that a test can make it fail)
@@ -32,10 +34,9 @@ def format_row(frame: Frame) -> str:
 def _kept_rows(source: Path, columns: int, keep_until_step: int) -> list[str]:
     """The whole rows of ``source`` (a newline at the end, ``columns`` fields, an integer step)
     with step ≤ ``keep_until_step``, in order, stopping at the first that is not."""
-    try:
-        text = source.read_bytes().decode("utf-8", "replace")
-    except FileNotFoundError:
+    if not source.exists() and not source.is_symlink():
         return []
+    text = read_regular(source, MAX_SERIES_BYTES, what="series").decode("utf-8", "replace")
     lines = text.split("\n")[1:-1]  # the header; the last piece has no newline: cut or empty
     kept = []
     for line in lines:
@@ -69,9 +70,9 @@ class SeriesWriter:
             if last != keep_until_step:
                 from ..errors import SceneError
 
-                raise SceneError(f"the series holds rows up to step {last}, not up to the "
-                                 f"checkpoint's step {keep_until_step}: it cannot be continued "
-                                 f"whole", str(source))
+                held = "no rows" if last is None else f"rows up to step {last}"
+                raise SceneError(f"the series holds {held}, not up to the checkpoint's step "
+                                 f"{keep_until_step}: it cannot be continued whole", str(source))
         text = ("\n".join([header] + kept) + "\n").encode("utf-8")
         atomic_write(self.partial, lambda f: f.write(text))  # (via .series.csv.partial.partial)
         with output_errors(self.partial):

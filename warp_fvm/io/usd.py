@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from . import usd_clips as clips
-from .safefile import fsync_path
+from .safefile import fsync_path, output_errors
 from .usd_layout import COLOR_PRIMVARS, Layout, colormap  # noqa: F401  (re-exported)
 
 _CUSTOM = "warp_fvm"  # customData key on the mesh prim: how the stage was laid out
@@ -101,7 +101,8 @@ class UsdWriter:
             "vertexCount": layout.vertex_count, "triangleCount": len(triangles),
             "chunkFrames": int(chunk_frames or 0)}}
         self._bind(root, str(mesh.path), layout, color_field, chunk_frames)
-        self.folder.mkdir(parents=True, exist_ok=True)
+        with output_errors(self.folder):
+            self.folder.mkdir(parents=True, exist_ok=True)
         for old in self.folder.glob("chunk_*.usdc"):  # a fresh stage: no frames of an old run
             old.unlink()
         clips.write_manifest(self.folder, self.prim_path, self.attributes)

@@ -36,9 +36,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .safefile import atomic_write, fsync_path
+from .safefile import atomic_write, check_regular, fsync_path, output_errors
 
 FRAME_DIR = "vtk"
+MAX_PVD_BYTES = 2**30  # an index read back by resume (10^7 frames)
 QUEUE_FRAMES = 4  # frames waiting for the background writer at most
 COMPRESSION = ("none", "zlib")
 BLOCK = 1 << 15  # uncompressed bytes per zlib block, as VTK writes them
@@ -124,7 +125,8 @@ class VtkWriter:
             raise ValueError(f"compress must be one of {COMPRESSION}, not {compress!r}")
         self.out_dir, self.compress = Path(out_dir), compress
         self.path = self.out_dir / f"{name}.pvd"
-        (self.out_dir / FRAME_DIR).mkdir(parents=True, exist_ok=True)
+        with output_errors(self.out_dir / FRAME_DIR):
+            (self.out_dir / FRAME_DIR).mkdir(parents=True, exist_ok=True)
         self.rest = np.asarray(rest, dtype=np.float64)
         tri = np.asarray(triangles, dtype="<i8")
         self.n, self.t = len(self.rest), len(tri)
@@ -145,6 +147,7 @@ class VtkWriter:
         after its last save), and check that the kept ones end at ``keep_until``."""
         from ..errors import SceneError
 
+        check_regular(self.path, MAX_PVD_BYTES, what="ParaView index")
         try:
             listed = read_pvd(self.path)
         except (OSError, ET.ParseError, TypeError, ValueError) as exc:
