@@ -10,8 +10,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..core.fields import FIELDS
 from ..errors import SceneError
+
+FIELDS = ("energy", "von_mises", "det_f")  # core.fields.FIELDS (not imported: it loads Warp)
 
 DESCRIPTION = """\
 Draw frames of a run: the deformed mesh coloured by a field (with a colour
@@ -80,7 +81,11 @@ def _int_list(text: str | None, key: str) -> list[int] | None:
 def cmd_render(args) -> int:
     """Render as ``args`` asks (see ``add_parser``); returns the exit code 0."""
     from ..io.render import render
+    from ..runtime import quiet
+    from .console import init_warp
 
+    quiet()
+    init_warp(keep_cuda_notices=False)  # pictures are drawn on the CPU
     written = render(args.dir, frames=_int_list(args.frames, "--frames"),
                      steps=_int_list(args.steps, "--steps"), field=args.field, out=args.out,
                      animate=args.animate, fps=args.fps, stride=args.stride)

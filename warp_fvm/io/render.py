@@ -11,6 +11,7 @@ from pathlib import Path
 
 from ..core.fields import FIELDS
 from ..errors import SceneError
+from .layout import check_out_dir
 
 
 def render(run_dir: str | Path, *, frames: list[int] | None = None,
@@ -29,8 +30,8 @@ def render(run_dir: str | Path, *, frames: list[int] | None = None,
         raise SceneError(f"unknown field (choose {', '.join(FIELDS)})", "--field", None, field)
     if stride < 1:
         raise SceneError("must be >= 1", "--stride", None, stride)
-    if not fps > 0:
-        raise SceneError("must be > 0", "--fps", None, fps)
+    if not 1e-3 <= fps <= 1e3:
+        raise SceneError("must be between 0.001 and 1000 frames per second", "--fps", None, fps)
     try:
         import matplotlib  # noqa: F401
     except ImportError:
@@ -38,9 +39,15 @@ def render(run_dir: str | Path, *, frames: list[int] | None = None,
     from ..runtime import quiet
     from .plots import FramePainter, check_animation, write_animation
     from .runfolder import RunFolder
+    from .safefile import output_errors
 
     if animate is not None:
         check_animation(animate)
+        folder = os.path.dirname(str(animate))
+        if folder:
+            check_out_dir(folder, "--animate")
+            if not os.path.isdir(folder):
+                raise SceneError("its folder does not exist", "--animate", None, str(animate))
     quiet()
     run_dir = Path(run_dir)
     run_folder = RunFolder(run_dir)
@@ -56,12 +63,14 @@ def render(run_dir: str | Path, *, frames: list[int] | None = None,
         animated = list(range(0, n, stride))
         if animated[-1] != n - 1:
             animated.append(n - 1)
+    out = run_dir if out is None else check_out_dir(out, "--out")
     painter = FramePainter(run_folder, chosen + animated, field)
-    out = run_dir if out is None else Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    with output_errors(out):
+        out.mkdir(parents=True, exist_ok=True)
     if animate is not None and not os.path.dirname(str(animate)):
         animate = out / str(animate)
     written = [painter.png(k, out / f"frame_{k:04d}_{field}.png") for k in chosen]
     if animate is not None:
-        written.append(write_animation(animate, [painter.rgb(k) for k in animated], fps))
+        with output_errors(animate):
+            written.append(write_animation(animate, [painter.rgb(k) for k in animated], fps))
     return written
