@@ -91,6 +91,15 @@ class _MeshRecorder(Recorder):
             return None
         return x, v, sim.energy_densities(self.variant)
 
+    def flush(self) -> None:  # (self.writer: the subclass's)
+        self.writer.save()
+
+    def sync(self) -> None:
+        self.writer.save(durable=True)
+
+    def close(self) -> None:
+        self.writer.close()
+
 
 class UsdRecorder(_MeshRecorder):
     """The animated USD stage (``io/usd.py``): output frame k = ceil(step / output_every) at
@@ -124,15 +133,6 @@ class UsdRecorder(_MeshRecorder):
         self.writer.add_frame(frame_index(frame.step, self.output_every), frame.time,
                               frame.step, x, v, energy, extra)
 
-    def flush(self) -> None:
-        self.writer.save()
-
-    def sync(self) -> None:
-        self.writer.save(durable=True)
-
-    def close(self) -> None:
-        self.writer.close()
-
 
 class VtkRecorder(_MeshRecorder):
     """The ParaView series (``io/vtk.py``, ``compress``: none or zlib); ``resume_time`` [s]
@@ -154,15 +154,6 @@ class VtkRecorder(_MeshRecorder):
         f = sim.fields(self.variant)
         self.writer.add_frame(frames[self.variant].time, x, v, energy, f.cauchy, f.von_mises,
                               f.det_f, owned=True)  # fresh host arrays at every frame
-
-    def flush(self) -> None:
-        self.writer.save()
-
-    def sync(self) -> None:
-        self.writer.save(durable=True)
-
-    def close(self) -> None:
-        self.writer.close()
 
 
 class CheckpointRecorder(Recorder):
