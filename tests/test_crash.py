@@ -182,6 +182,38 @@ def test_signal_during_start_up_exits_130_with_a_message(sig, delay, tmp_path):
         assert not out.exists() or not os.listdir(out), os.listdir(out)  # nothing written
 
 
+FOREIGN_CODE_DRIVER = textwrap.dedent("""
+    import ctypes, runpy, sys
+    from warp_fvm.sim import runner
+
+    run = ctypes.pythonapi.PyRun_String
+    run.restype, run.argtypes = ctypes.py_object, [ctypes.c_char_p, ctypes.c_int,
+                                                   ctypes.py_object, ctypes.py_object]
+
+    def simulation(*args, **kwargs):  # a signal lands in code that C runs (PyRun_String)
+        run(b"import os, signal, time\\nos.kill(os.getpid(), signal.SIGTERM)\\n"
+            b"for _ in range(2000): time.sleep(0.001)", 257, {}, {})
+
+    runner._simulation = simulation
+    sys.argv[0] = "warp-fvm"
+    runpy.run_module("warp_fvm", run_name="__main__")
+""")
+
+
+def test_a_signal_inside_code_that_c_runs_still_exits_130(tmp_path):
+    """Under ``python -m``, CPython ends a process by SIGINT once a KeyboardInterrupt has left a
+    ``PyRun_*`` frame, whatever ``sys.exit`` says (seen in CI as −2 for a SIGTERM at start-up):
+    the command line exits with 130 all the same."""
+    (tmp_path / "drive_foreign.py").write_text(FOREIGN_CODE_DRIVER)
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "drive_foreign", "run", "cantilever_gravity",
+                           "--out", str(out), "--quiet", "--no-plot"], cwd=tmp_path,
+                          env=dict(ENV, PYTHONPATH=f"{ROOT}{os.pathsep}{tmp_path}"),
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 130, (proc.returncode, proc.stderr)
+    assert _ours(proc.stderr)[-1].startswith("interrupted (SIGTERM) before the run started")
+
+
 @pytest.fixture(scope="module")
 def reference_cli(tmp_path_factory):
     ref = tmp_path_factory.mktemp("crash") / "ref_cli"

@@ -19,7 +19,10 @@ SIGINT handler raises ``KeyboardInterrupt`` wherever the program is.
 
 from __future__ import annotations
 
+import logging
+import os
 import signal
+import sys
 import threading
 from contextlib import contextmanager
 
@@ -129,3 +132,18 @@ def running():
 def closing() -> None:
     """From here on signals are only counted (stopping, closing the outputs, the summary)."""
     _state.phase = CLOSING
+
+
+def exit_process(code: int) -> None:
+    """End the process with ``code`` after a signal, the outputs being closed: standard streams
+    and log handlers flushed, then ``os._exit``. Not ``sys.exit``: once a ``KeyboardInterrupt``
+    has passed through code that C ran with ``PyRun_*`` (an extension's start-up code, say),
+    CPython under ``python -m`` ends the process by SIGINT whatever exit code is given
+    (``_Py_UnhandledKeyboardInterrupt``, bpo-1054041), so a parent would see −2, not 130."""
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # closed, or a broken pipe
+            pass
+    os._exit(code)

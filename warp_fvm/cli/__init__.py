@@ -95,7 +95,16 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
 
 
 def main(argv=None) -> int:
-    """Run the command of ``argv`` (default: the command line); the exit code."""
+    """Run the command of ``argv`` (default: the command line); the exit code. On the command
+    line (``argv`` None) a command that received a signal ends the process here, with that
+    code (``interrupts.exit_process``)."""
+    code = _command(argv)
+    if argv is None and interrupts.received():
+        interrupts.exit_process(code)
+    return code
+
+
+def _command(argv) -> int:
     with interrupts.installed(), warnings.catch_warnings():
         warnings.showwarning = _one_line_warning
         try:
