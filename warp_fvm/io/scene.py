@@ -8,7 +8,6 @@ for the schema.
 from __future__ import annotations
 
 import copy
-import math
 import re
 import tomllib
 from dataclasses import dataclass, field, replace
@@ -20,19 +19,18 @@ from ..core import mesh as meshlib
 from ..core.builder import SCHEMES, TractionLoad
 from ..core.materials import MODELS, PLANES, Material, material_class
 from ..core.precision import PRECISIONS
-from ..errors import SceneError, format_value
+from ..errors import SceneError
 from ..solvers import EXPLICIT_METHODS, METHODS
 from .layout import MAX_NAME_LENGTH, safe_name
 from .ranges import check_ranges
 from .safefile import MAX_SCENE_BYTES, read_regular
+from .scene_mesh import read_mesh_table
 from .schema import Table, apply_override
 
-SHAPES = ("rectangle", "triangles")
 DEFAULT_PRECISION = "mixed"  # state in float64, element work in float32 (docs/precision.md)
 BUILTIN_DIR = Path(__file__).resolve().parent.parent / "scenes"
 DEFAULT_SCENE = "cantilever_gravity"
 MAX_STEPS = 2**31 - 1  # the device clock counts steps in an int32
-MAX_CELLS = 20_000_000  # rectangle cells (40M triangles: about 2.5 GB of device data)
 MAX_DEPTH = 32  # nesting of tables and arrays in a scene (the schema needs 5)
 
 
@@ -121,72 +119,6 @@ class Scene:
         return list(self.probes) or [("probe", self.probe)]
 
 
-def _read_mesh(t: Table) -> tuple[meshlib.TriMesh, tuple[float, float]]:
-    if "path" in t.data:
-        from .meshfile import read_mesh_file
-
-        path = Path(t.string("path"))
-        if not path.is_absolute() and t.source and not t.source.startswith("<"):
-            path = Path(t.source).parent / path
-        t.finish()
-        mesh = read_mesh_file(path, t.source, t.key("path"))
-        return mesh, tuple(float(c) for c in mesh.vertices.min(axis=0))
-    shape = t.choice("shape", SHAPES, "rectangle")
-    if shape == "rectangle":
-        length = t.number("length", gt=0)
-        height = t.number("height", gt=0)
-        origin = t.numbers("origin", 2, [0.0, 0.0])
-        cells = t.numbers("cells", 2, integer=True, ge=1)
-        if cells[0] * cells[1] > MAX_CELLS:
-            raise t.error("cells", f"at most {MAX_CELLS:,} cells", list(cells))
-        diagonal = t.choice("diagonal", meshlib.DIAGONALS, "right")
-        t.finish()
-        try:
-            return meshlib.rectangle(length, height, cells=cells, origin=origin, diagonal=diagonal), origin
-        except SceneError as exc:
-            raise SceneError(str(exc), t.source, None) from None
-    vertices = _number_rows(t, "vertices", "vertices are [x, y] pairs of numbers [m]",
-                            integer=False)
-    triangles = _number_rows(t, "triangles", "triangles are [i, j, k] triples of vertex "
-                             "indices", integer=True)
-    sides = t.table("sides") or Table({}, t.key("sides"), t.source)
-    sets = {}
-    for name in sides.data:
-        v = sides.raw(name)
-        if not isinstance(v, list) or not all(isinstance(i, int) and not isinstance(i, bool)
-                                              for i in v):
-            raise sides.error(name, "must be a list of vertex indices", v)
-        sets[name] = v
-    t.finish()
-    mesh = meshlib.build_mesh(vertices, triangles, None, t.source, t.path)
-    for name, v in sets.items():
-        if name == "boundary":
-            raise sides.error(name, "'boundary' is reserved for all boundary edges", v)
-        if any(i < 0 or i >= mesh.vertex_count for i in v):
-            raise sides.error(name, f"indices must be in [0, {mesh.vertex_count - 1}]", v)
-    mesh = meshlib.build_mesh(mesh.vertices, mesh.triangles, sets, t.source, t.path)
-    return mesh, tuple(float(c) for c in mesh.vertices.min(axis=0))
-
-
-def _number_rows(t: Table, name: str, what: str, *, integer: bool):
-    """An inline mesh array, refused here when numpy would convert it silently or overflow:
-    an entry that is a string or a boolean, or a coordinate too large for a float (shapes and
-    the rest are checked by ``build_mesh``)."""
-    rows = t.raw(name)
-    if not isinstance(rows, list):
-        return rows
-    for i, row in enumerate(rows):
-        for x in row if isinstance(row, list) else (row,):
-            if isinstance(x, (bool, str, dict)):
-                kind = {bool: "a boolean", str: "a string", dict: "a table"}[type(x)]
-                raise SceneError(f"entry {i} = {format_value(row)[:40]} holds {kind}; "
-                                 f"{what}", t.source, t.key(name))
-            if not integer and isinstance(x, int) and abs(x) > 1e300:
-                raise SceneError(f"entry {i} holds a coordinate beyond 1e300", t.source,
-                                 t.key(name))
-    return rows
-
-
 def check_depth(data, source: str, limit: int = MAX_DEPTH) -> None:
     """SceneError when tables and arrays nest more than ``limit`` levels (without recursion,
     so any depth is refused cleanly)."""
@@ -224,7 +156,7 @@ def parse_scene(data: dict, source: str = "<scene>", default_name: str = "scene"
                          f"(it names the output files)", name)
     precision = root.choice("precision", tuple(PRECISIONS), DEFAULT_PRECISION)
     try:
-        mesh, origin = _read_mesh(root.table("mesh", required=True))
+        mesh, origin = read_mesh_table(root.table("mesh", required=True))
     except MemoryError:
         raise SceneError("the mesh does not fit in this machine's memory", source,
                          "mesh") from None
