@@ -80,24 +80,46 @@ def test_64_variants_on_2_workers_equal_single_runs(tmp_path, farm, singles):
 
 
 def test_killed_worker_is_retried_on_another(tmp_path, farm, singles):
+    """A worker killed (SIGKILL) in the middle of a batch: the batch runs again on another
+    worker and every variant equals its single run. The kill comes from inside the first
+    batch to start anywhere (patched into the workers), so it always lands on a busy worker."""
     plan = SweepPlan.create(TRACTION, SWEEP, tmp_path / "sweep", usd=False, batch_size=8)
-    pids = farm.client.run(os.getpid)
-    killed = []
+    flag = str(tmp_path / "killed")
 
-    def kill_a_busy_worker(_out):
-        busy = [w for w, keys in farm.client.processing().items() if keys and w in pids]
-        if not killed and busy:
-            killed.append(busy[0])
-            os.kill(pids[busy[0]], signal.SIGKILL)
+    def install_killer(flag):  # runs in each worker process
+        import os
+        import signal
 
+        from warp_fvm.sim import cluster
+
+        run = getattr(cluster, "_unpatched_run_batch", cluster.run_batch)
+        cluster._unpatched_run_batch = run
+
+        def run_batch(*args, **kwargs):
+            try:  # the first batch of all workers: its worker dies here
+                os.close(os.open(flag, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+            except FileExistsError:
+                return run(*args, **kwargs)
+            os.kill(os.getpid(), signal.SIGKILL)
+
+        cluster.run_batch = run_batch
+
+    def remove_killer():
+        from warp_fvm.sim import cluster
+
+        cluster.run_batch = getattr(cluster, "_unpatched_run_batch", cluster.run_batch)
+
+    before = set(farm.workers())
+    farm.client.run(install_killer, flag)
     try:
-        result = run_on_cluster(plan, farm, on_result=kill_a_busy_worker)
+        result = run_on_cluster(plan, farm)
     finally:  # the nanny restarts the killed worker (new address): wait for it
         deadline = time.monotonic() + 120
-        while time.monotonic() < deadline and (killed and killed[0] in farm.workers()
+        while time.monotonic() < deadline and (set(farm.workers()) == before
                                                or len(farm.workers()) < 2):
             time.sleep(0.1)
-    assert killed and result.retries >= 1
+        farm.client.run(remove_killer)
+    assert os.path.exists(flag) and result.retries >= 1
     assert result.count("done") == 64 and not result.interrupted
     for i in range(64):
         assert series(plan.out_dir, i) == singles[i], f"variant {i}"
