@@ -26,8 +26,8 @@ import uuid
 from collections import deque
 
 from ..errors import SceneError
-from .farm import (FarmResult, SweepPlan, SweepTable, auto_batch_size, finished, make_row,
-                   plan_batches, progress_of, read_result, run_batch, setup_warnings)
+from .farm import (FarmResult, SweepPlan, SweepTable, auto_batch_size, claimed, finished,
+                   make_row, plan_batches, progress_of, read_result, run_batch, setup_warnings)
 
 log = logging.getLogger("warp_fvm")
 
@@ -221,10 +221,17 @@ def run_on_cluster(plan: SweepPlan, farm: Farm, device: str = "cpu", *, retries:
     ``poll`` [s]; once true, nothing more is submitted, the queued tasks are cancelled and the
     running ones are waited for (their variants are kept); a ``KeyboardInterrupt`` (a second
     signal) cancels them all at once. on_progress(farm.Progress): after each task and every
-    second; on_result(task output): after each task (tests, benchmarks)."""
+    second; on_result(task output): after each task (tests, benchmarks). The folder is locked
+    meanwhile (``farm.claimed``)."""
+    with claimed(plan):
+        return _run_on_cluster(plan, farm, device, retries, window, should_stop, on_progress,
+                               on_result, poll)
+
+
+def _run_on_cluster(plan, farm, device, retries, window, should_stop, on_progress, on_result,
+                    poll) -> FarmResult:
     from distributed import as_completed
 
-    plan.save()
     for message in setup_warnings(plan):
         log.warning(message)
     rows = finished(plan)

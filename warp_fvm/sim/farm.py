@@ -28,17 +28,22 @@ from __future__ import annotations
 
 import csv
 import hashlib
+import io
 import json
 import logging
 import math
 import os
 import time as wallclock
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..core import stability
 from ..core.diagnostics import SERIES_COLUMNS
+from .. import interrupts
 from ..errors import SceneError
+from ..io.layout import RunLock
+from ..io.safefile import atomic_write, output_errors, read_regular
 from ..io.scene import resolve_scene_path
 from ..io.scene_build import scene_omega_max
 from .advice import scene_warnings
@@ -50,6 +55,10 @@ log = logging.getLogger("warp_fvm")
 PLAN_FILE, RESULT_FILE, TABLE_FILE = "sweep.json", "result.json", "sweep.csv"
 TABLE_COLUMNS = ("variant", "overrides", *SERIES_COLUMNS, "failed", "status", "reason")
 FINAL = ("done", "failed")  # statuses that a resume keeps
+MAX_PLAN_BYTES = 16 * 2**20  # sweep.json (the --set list of a large sweep)
+MAX_RESULT_BYTES = 2**20  # a variant's result.json
+PLAN_TYPES = {"scene": str, "scene_sha256": str, "overrides": list, "variants": int,
+              "usd": bool}  # sweep.json's keys (and "batch_size": int or null)
 
 # Batch size rule (docs/scaling.md; constants from benchmarks/cluster_scaling.py on the 2-core
 # development CPU, benchmarks/results/cluster_scaling_cpu_dev2core.txt). A task has a fixed cost
@@ -69,6 +78,51 @@ FILL_TRIANGLES = 3.0e5
 # -- the plan ----------------------------------------------------------------------------------
 def _sha256(path: str) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _read_json(path: Path, limit: int, what: str) -> dict:
+    """The JSON object of a regular file of at most ``limit`` bytes; SceneError naming the file
+    (missing, a FIFO or another special file, too large, not JSON, not an object)."""
+    data = read_regular(path, limit, what=what)
+    try:
+        info = json.loads(data.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError, RecursionError) as exc:
+        raise SceneError(f"cannot read {what}: {exc}", str(path)) from None
+    if not isinstance(info, dict):
+        raise SceneError(f"cannot read {what}: not a JSON object", str(path))
+    return info
+
+
+def read_plan(path: Path) -> dict:
+    """``sweep.json``, its keys checked for type (``PLAN_TYPES``); SceneError otherwise."""
+    info = _read_json(path, MAX_PLAN_BYTES, "sweep.json")
+    for key, kind in PLAN_TYPES.items():
+        value = info.get(key)
+        if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
+            raise SceneError(f"cannot read sweep.json: {key!r} must be a {kind.__name__}",
+                             str(path), None, value)
+    if not all(isinstance(o, str) for o in info["overrides"]):
+        raise SceneError("cannot read sweep.json: 'overrides' must be a list of strings",
+                         str(path))
+    size = info.get("batch_size")
+    if size is not None and (not isinstance(size, int) or isinstance(size, bool) or size < 1):
+        raise SceneError("cannot read sweep.json: 'batch_size' must be a whole number >= 1 or "
+                         "null", str(path), None, size)
+    return info
+
+
+@contextmanager
+def claimed(plan: "SweepPlan"):
+    """The sweep folder locked for this sweep (``io.layout.RunLock``: a second sweep or run
+    there exits 2 naming the holder) and its plan saved, while the block runs."""
+    lock = RunLock(plan.out_dir, "sweep")
+    with interrupts.critical():
+        lock.acquire()
+    try:
+        plan.save()
+        yield
+    finally:
+        lock.release()
 
 
 @dataclass
@@ -107,18 +161,14 @@ class SweepPlan:
         info = {"scene": self.source, "scene_sha256": _sha256(self.source),
                 "overrides": self.overrides, "variants": len(self.variants), "usd": self.usd,
                 "batch_size": self.batch_size}
-        try:
-            old = json.loads((self.out_dir / PLAN_FILE).read_text(encoding="utf-8"))
-        except (OSError, ValueError):
-            old = None
+        path = self.out_dir / PLAN_FILE
+        old = read_plan(path) if path.exists() or path.is_symlink() else None
         same = ("scene", "scene_sha256", "overrides", "variants", "usd")
         if old is not None and any(old.get(k) != info[k] for k in same):
             raise SceneError("holds another sweep (its sweep.json differs): give another --out, "
                              "or --resume it", str(self.out_dir))
-        self.out_dir.mkdir(parents=True, exist_ok=True)
-        tmp = self.out_dir / f".{PLAN_FILE}.partial"
-        tmp.write_text(json.dumps(info, indent=1), encoding="utf-8")
-        os.replace(tmp, self.out_dir / PLAN_FILE)
+        text = json.dumps(info, indent=1).encode("utf-8")
+        atomic_write(path, lambda f: f.write(text), durable=True)
 
     @classmethod
     def load(cls, out_dir) -> "SweepPlan":
@@ -126,13 +176,12 @@ class SweepPlan:
         file changed or now gives another number of variants."""
         out_dir = Path(out_dir)
         path = out_dir / PLAN_FILE
-        try:
-            info = json.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
+        if not out_dir.is_dir():
+            raise SceneError("no such sweep folder", str(out_dir))
+        if not (path.exists() or path.is_symlink()):
             raise SceneError("not a farmed sweep folder (no sweep.json; made by warp-fvm sweep "
-                             "with --workers, --cluster or --batch-size)", str(out_dir)) from None
-        except (OSError, ValueError) as exc:
-            raise SceneError(f"cannot read sweep.json: {exc}", str(path)) from None
+                             "with --workers, --cluster or --batch-size)", str(out_dir))
+        info = read_plan(path)
         source = info["scene"]
         if not Path(source).exists() or _sha256(source) != info["scene_sha256"]:
             raise SceneError("the scene file is missing or changed since the sweep started",
@@ -180,18 +229,22 @@ def make_row(i: int, overrides, status: str, frame=None, reason: str = "") -> di
 
 
 def write_result(folder: Path, row: dict) -> dict:
-    tmp = folder / f".{RESULT_FILE}.partial"
-    tmp.write_text(json.dumps(row), encoding="utf-8")
-    os.replace(tmp, folder / RESULT_FILE)
+    text = json.dumps(row).encode("utf-8")
+    atomic_write(folder / RESULT_FILE, lambda f: f.write(text), durable=True)
     return row
 
 
 def read_result(folder: Path) -> dict | None:
     """The result.json of a variant folder (None when the variant has not ended)."""
-    try:
-        row = json.loads((folder / RESULT_FILE).read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+    path = folder / RESULT_FILE
+    if not (path.exists() or path.is_symlink()):
         return None
+    try:
+        row = _read_json(path, MAX_RESULT_BYTES, "result.json")
+    except SceneError:
+        if path.is_file() and os.path.getsize(path) <= MAX_RESULT_BYTES:
+            return None  # damaged: the variant runs again
+        raise  # a special file or an oversized one: refused, naming it
     return row if row.get("status") in FINAL else None
 
 
@@ -250,29 +303,37 @@ class SweepTable:
     def __init__(self, plan: SweepPlan, rows: dict[int, dict]):
         self.plan, self.rows = plan, dict(rows)
         self.path = plan.out_dir / TABLE_FILE
-        self._file = open(self.path, "w", newline="", encoding="utf-8")
-        self._csv = csv.writer(self._file, lineterminator="\n")
-        self._csv.writerow(TABLE_COLUMNS)
-        for i in sorted(self.rows):
-            self._csv.writerow(_cells(self.rows[i]))
-        self._file.flush()
+        if self.path.is_symlink() or (self.path.exists() and not self.path.is_file()):
+            raise SceneError("is not a regular file (a sweep writes its table here)",
+                             str(self.path))
+        with output_errors(self.path):
+            self._file = open(self.path, "w", newline="", encoding="utf-8")
+            self._csv = csv.writer(self._file, lineterminator="\n")
+            self._csv.writerow(TABLE_COLUMNS)
+            for i in sorted(self.rows):
+                self._csv.writerow(_cells(self.rows[i]))
+            self._file.flush()
 
     def add(self, row: dict) -> None:
         self.rows[row["variant"]] = row
-        self._csv.writerow(_cells(row))
-        self._file.flush()
+        with output_errors(self.path):
+            self._csv.writerow(_cells(row))
+            self._file.flush()
 
     def close(self) -> None:
         if self._file.closed:
             return
-        self._file.close()
-        tmp = self.path.with_name(f".{TABLE_FILE}.partial")
-        with open(tmp, "w", newline="", encoding="utf-8") as f:
-            w = csv.writer(f, lineterminator="\n")
-            w.writerow(TABLE_COLUMNS)
-            for i, (_, overrides) in enumerate(self.plan.variants):
-                w.writerow(_cells(self.rows.get(i) or make_row(i, overrides, "missing")))
-        os.replace(tmp, self.path)
+        with output_errors(self.path):
+            self._file.close()
+        lines = [TABLE_COLUMNS] + [_cells(self.rows.get(i) or make_row(i, overrides, "missing"))
+                                   for i, (_, overrides) in enumerate(self.plan.variants)]
+
+        def write(f):
+            text = io.StringIO()
+            csv.writer(text, lineterminator="\n").writerows(lines)
+            f.write(text.getvalue().encode("utf-8"))
+
+        atomic_write(self.path, write, durable=True)
 
 
 # -- the outcome -------------------------------------------------------------------------------
@@ -339,8 +400,13 @@ def progress_of(result: FarmResult, running: int, start: float) -> Progress:
 
 
 def run_local(plan: SweepPlan, device=None, *, should_stop=None, on_progress=None) -> FarmResult:
-    """Run the missing variants of ``plan`` batch after batch in this process (no Dask)."""
-    plan.save()
+    """Run the missing variants of ``plan`` batch after batch in this process (no Dask), the
+    folder locked meanwhile (``claimed``)."""
+    with claimed(plan):
+        return _run_local(plan, device, should_stop, on_progress)
+
+
+def _run_local(plan: SweepPlan, device, should_stop, on_progress) -> FarmResult:
     for message in setup_warnings(plan):
         log.warning(message)
     rows = finished(plan)

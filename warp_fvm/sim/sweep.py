@@ -23,6 +23,7 @@ isolate a failing variant instead.
 from __future__ import annotations
 
 import csv
+import io
 import itertools
 import logging
 import time as wallclock
@@ -34,7 +35,10 @@ import warp as wp
 from ..core.diagnostics import SERIES_COLUMNS, Frame
 from ..core.probes import probe_at
 from ..errors import SceneError, SimulationFailure, format_value
+from .. import interrupts
 from ..io import checkpoint as ckpt
+from ..io.layout import RunLock
+from ..io.safefile import atomic_write
 from ..io.scene import Scene, load_scene
 from ..io.scene_build import builder_from_scene, resolve, scene_solver
 from ..io.schema import parse_toml_value
@@ -191,6 +195,21 @@ def run_sweep(variants: list[tuple[Scene, list[str]]], device=None, out_dir=None
     result = SweepResult(name, str(wp.get_device(device)), [o for _, o in variants],
                          [None] * len(variants), out_dir=out_dir)
     outputs = OutputOptions(usd=usd, plot=False, flush_seconds=flush_seconds)
+    lock = None if out_dir is None else RunLock(out_dir, "sweep")
+    if lock is not None:
+        with interrupts.critical():
+            lock.acquire()
+    try:
+        _run_variants(variants, device, out_dir, outputs, use_graph, one_by_one, should_stop,
+                      result)
+    finally:
+        if lock is not None:
+            lock.release()
+    return result
+
+
+def _run_variants(variants, device, out_dir, outputs, use_graph, one_by_one, should_stop,
+                  result: SweepResult) -> None:
     start = wallclock.perf_counter()
     if one_by_one:
         for i, (scene, overrides) in enumerate(variants):
@@ -198,7 +217,7 @@ def run_sweep(variants: list[tuple[Scene, list[str]]], device=None, out_dir=None
             r = run_scene(scene, device, folder, outputs=outputs,
                           control=RunControl(should_stop=should_stop, keep_frames=False))
             if folder is not None:
-                _run_info(folder, scene, i, overrides, usd)
+                _run_info(folder, scene, i, overrides, outputs.usd)
             result.last[i], result.steps = r.frames[-1], r.steps
             result.triangle_steps += r.steps_run * scene.mesh.triangle_count
             if r.failure is not None or r.interrupted:
@@ -211,7 +230,6 @@ def run_sweep(variants: list[tuple[Scene, list[str]]], device=None, out_dir=None
     if out_dir is not None:
         _write_table(out_dir / "sweep.csv", result)
         result.files.append(out_dir / "sweep.csv")
-    return result
 
 
 def run_stacked(variants: list[tuple[int, Scene, list[str]]], device, out_dir: Path | None,
@@ -254,12 +272,13 @@ def _run_batched(variants, device, use_graph, outputs: OutputOptions, should_sto
 
 
 def _write_table(path: Path, result: SweepResult) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", newline="", encoding="utf-8") as f:
-        w = csv.writer(f, lineterminator="\n")
-        w.writerow(["variant", "overrides", *SERIES_COLUMNS, "failed"])
-        failed = None if result.failure is None else result.failure[0]
-        for i, (ov, frame) in enumerate(zip(result.variants, result.last)):
-            row = frame.row() if frame is not None else [""] * len(SERIES_COLUMNS)
-            w.writerow([i, " ".join(ov), *(repr(v) if isinstance(v, float) else v for v in row),
-                        int(failed == i)])
+    failed = None if result.failure is None else result.failure[0]
+    text = io.StringIO()
+    w = csv.writer(text, lineterminator="\n")
+    w.writerow(["variant", "overrides", *SERIES_COLUMNS, "failed"])
+    for i, (ov, frame) in enumerate(zip(result.variants, result.last)):
+        row = frame.row() if frame is not None else [""] * len(SERIES_COLUMNS)
+        w.writerow([i, " ".join(ov), *(repr(v) if isinstance(v, float) else v for v in row),
+                    int(failed == i)])
+    data = text.getvalue().encode("utf-8")
+    atomic_write(path, lambda f: f.write(data))
