@@ -10,6 +10,7 @@ import pytest
 import warp_fvm as wf
 from conftest import ROOT, beam
 from warp_fvm.io.scene_build import build_model
+from warp_fvm.solvers import ResidentSymplecticEuler
 
 EXPLICIT = [wf.SymplecticEuler, wf.Verlet, wf.RK4]
 
@@ -192,6 +193,30 @@ def test_builder_rejects_bad_input():
     other = wf.ModelBuilder(mesh, wf.Linear(young=1e5, poisson=0.3, density=1.0))
     with pytest.raises(ValueError, match="material law"):
         b.add_builder(other)
+
+
+@pytest.mark.parametrize("dt", [0.0, -1e-3, float("nan"), float("inf"), "1e-3", True, None])
+def test_solvers_reject_a_bad_time_step(cpu, dt):
+    model = _builder().finalize(cpu)
+    state = model.state()
+    solvers = [cls(model) for cls in (*EXPLICIT, wf.ImplicitEuler)]
+    solvers.append(ResidentSymplecticEuler(model))
+    for solver in solvers:
+        solver.init_state(state)
+        with pytest.raises(ValueError, match="dt must be a finite number"):
+            solver.step(state, state, dt)
+    assert np.array_equal(state.x.numpy(), model.rest)  # nothing moved
+
+
+@pytest.mark.parametrize("n", [-1, 1.5, "2", True])
+def test_simulation_step_rejects_a_bad_count(cpu, n):
+    model = _builder().finalize(cpu)
+    sim = wf.Simulation.from_model(model, wf.SymplecticEuler(model), dt=1e-4)
+    with pytest.raises(ValueError, match="whole number of steps"):
+        sim.step(n)
+    sim.step(0)
+    sim.step(np.int64(2))
+    assert sim.step_count == 2
 
 
 def test_public_names_exist():

@@ -131,8 +131,11 @@ class Simulation:
                       inputs=[a.arrays(k), self.state.arrays(k)], device=self.device)
 
     def step(self, n: int = 1) -> None:
-        """Advance n steps (replaying a captured graph of n steps when graphs are on)."""
-        if n <= 0:
+        """Advance n steps (replaying a captured graph of n steps when graphs are on); n = 0
+        does nothing. ValueError unless n is a whole number >= 0."""
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+            raise ValueError(f"n must be a whole number of steps >= 0, got {n!r}")
+        if n == 0:
             return
         if self.use_graph:
             graph = self._graphs.get(n)

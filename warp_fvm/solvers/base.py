@@ -15,11 +15,20 @@ solver but ``GatherSymplecticEuler``.
 
 from __future__ import annotations
 
+import math
+import numbers
 from typing import ClassVar
 
 import warp as wp
 
 from ..core import stability
+
+
+def check_dt(dt) -> None:
+    """ValueError unless the time step ``dt`` [s] is a finite number > 0."""
+    if not isinstance(dt, numbers.Real) or isinstance(dt, bool) or not (
+            math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be a finite number of seconds > 0, got {dt!r}")
 
 
 class Solver:

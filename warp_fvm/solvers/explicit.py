@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import warp as wp
 
-from .base import Solver
+from .base import Solver, check_dt
 from .explicit_kernels import make_explicit_kernels
 
 
@@ -27,6 +27,7 @@ class SymplecticEuler(_Explicit):
 
     def step(self, state_in, state_out, dt: float, control=None) -> None:
         """Forces accumulate in ``state_in.f``, which the integrate kernel leaves zeroed."""
+        check_dt(dt)
         m, k = self.model, self.model.k
         self._elastic_forces(state_in.x, state_in.f)
         wp.launch(self.ek.symplectic_euler, m.vertex_count,
@@ -51,6 +52,7 @@ class Verlet(_Explicit):
                   device=m.device)
 
     def step(self, state_in, state_out, dt: float, control=None) -> None:
+        check_dt(dt)
         m, k = self.model, self.model.k
         if state_in.a.shape[0] != m.vertex_count or state_out.a.shape[0] != m.vertex_count:
             raise RuntimeError("verlet: call solver.init_state() on both states first")
@@ -81,6 +83,7 @@ class RK4(_Explicit):
         self.fe = wp.zeros(n if model.loaded_count else 1, dtype=vec2, device=dev)
 
     def step(self, state_in, state_out, dt: float, control=None) -> None:
+        check_dt(dt)
         m, k = self.model, self.model.k
         c, s_in, s_out = self._control(control), state_in.arrays(k), state_out.arrays(k)
         if state_out is not state_in:

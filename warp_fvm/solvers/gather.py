@@ -16,7 +16,7 @@ from types import SimpleNamespace
 import numpy as np
 import warp as wp
 
-from .base import Solver
+from .base import Solver, check_dt
 from .explicit_kernels import make_explicit_kernels
 
 
@@ -85,6 +85,7 @@ class GatherSymplecticEuler(Solver):
         self.adj.corners = wp.array(corners, dtype=wp.int32, device=model.device)
 
     def step(self, state_in, state_out, dt: float, control=None) -> None:
+        check_dt(dt)
         if state_out is state_in:
             raise ValueError("gather assembly needs two states (state_out is not state_in)")
         m, k = self.model, self.model.k

@@ -18,7 +18,7 @@ import warp as wp
 import warp.optim.linear as wl
 import warp.sparse as ws
 
-from .base import Solver
+from .base import Solver, check_dt
 from .implicit_kernels import make_implicit_kernels
 
 log = logging.getLogger("warp_fvm")
@@ -115,6 +115,7 @@ class _Implicit(Solver):
         return float(np.linalg.norm(b.r.numpy())), float(np.linalg.norm(b.size.numpy()))
 
     def step(self, state_in, state_out, dt: float, control=None) -> None:
+        check_dt(dt)
         m, b, kk, S, dev = self.model, self._buffers, self.kk, self.model.k.S, self.model.device
         n, t = m.vertex_count, m.triangle_count
         c = self._control(control)

@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
+from .base import check_dt
 from .explicit import RK4, SymplecticEuler, Verlet
 from .resident_kernels import make_resident_kernels
 
@@ -110,6 +111,9 @@ class _Resident:
         self.advance(state_in, state_out, dt, 1, control)
 
     def _launch(self, kernel, state_in, state_out, dt, steps, control, extra=()) -> None:
+        check_dt(dt)
+        if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+            raise ValueError(f"steps must be a whole number >= 1, got {steps!r}")
         m, k = self.model, self.model.k
         wp.launch_tiled(kernel, dim=[m.variant_count],
                         inputs=[m.elements, self.edges, m.nodes, m.loads, self._control(control),
