@@ -1,8 +1,13 @@
 """Mesh generation, validation and median-dual geometry."""
 
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
+from conftest import ROOT
 from warp_fvm.errors import SceneError
 from warp_fvm.core.geometry import dual_geometry
 from warp_fvm.core.mesh import build_mesh, rectangle, signed_areas
@@ -81,3 +86,15 @@ def test_named_side_from_vertex_set():
     m = build_mesh(X, T, {"base": [0, 1], "corner": [0]})
     assert m.sides["base"].tolist() == [[0, 1]]
     assert len(m.sides["corner"]) == 0  # a single vertex carries no edge
+
+
+def test_make_cook_regenerates_the_shipped_mesh(tmp_path):
+    """The generator of scenes/meshes/cook.msh runs (it once imported a module the core
+    redesign removed) and writes the shipped file byte for byte."""
+    pytest.importorskip("meshio")
+    out = tmp_path / "cook.msh"
+    proc = subprocess.run([sys.executable, str(ROOT / "scenes" / "meshes" / "make_cook.py"),
+                           "--out", str(out)], capture_output=True, text=True, timeout=120,
+                          env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    assert proc.returncode == 0, proc.stderr
+    assert out.read_bytes() == (ROOT / "scenes" / "meshes" / "cook.msh").read_bytes()

@@ -13,7 +13,7 @@ from pathlib import Path
 import meshio
 import numpy as np
 
-from warp_fvm.mesh import rectangle
+from warp_fvm import rectangle
 
 
 def cook(nx: int, ny: int):
