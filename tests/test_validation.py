@@ -251,3 +251,19 @@ def test_energy_fluctuation_falls_when_dt_is_halved(cpu, name):
     wide, narrow = (energy.fluctuation(name, energy.history(name, dt, duration=0.6))
                     for dt in (1e-3, 5e-4))
     assert 0 < narrow < 0.6 * wide
+
+
+def test_cooks_membrane_converges_to_the_published_value(cpu):
+    """Cook's membrane (linear plane stress, benchmarks/validation/cook.py): the edge strain is
+    within 1 % of 23.96 on 16 × 16 and converges at second order; linear triangles lock, 10 %
+    stiff on the same mesh. (The triangle row is also an independent check: a numpy P1 FEM
+    gives 21.5922 on 16 × 16 at (48, 52).)"""
+    import cook
+
+    rows = {(r["scheme"], r["n"]): r for r in cook.study(levels=(8, 16), schemes=cook.SCHEMES)}
+    edge, tri = rows["edge", 16], rows["triangle", 16]
+    assert abs(edge["error"]) < 0.01, edge
+    assert -0.11 < tri["error"] < -0.09, tri
+    assert 1.8 < edge["order"] < 2.8, edge
+    assert abs(tri["uy"] - 21.5922) < 1e-3
+    assert edge["restep"] < 1e-8 and tri["restep"] < 1e-8  # a static solution

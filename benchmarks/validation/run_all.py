@@ -4,7 +4,7 @@ docs/pareto.md for one device: one command per device.
     python benchmarks/validation/run_all.py [--device cpu|cuda] [--quick] [--out docs]
                                             [--no-pareto]
 
-On the CPU: beam.py, convergence.py, energy.py (float64 accuracy studies, CPU only: their
+On the CPU: beam.py, convergence.py, energy.py, cook.py (float64 accuracy studies, CPU only: their
 numbers do not depend on the device), csm3.py and ../pareto.py, in turn, printing their tables
 (about an hour on the shared 2-core development machine; --quick: a few minutes, coarse meshes
 and few candidates: a smoke test, not the documented numbers). On a GPU (``--device cuda``):
@@ -22,6 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import beam  # noqa: E402
 import common  # noqa: E402
 import convergence  # noqa: E402
+import cook  # noqa: E402
 import csm3  # noqa: E402
 import energy  # noqa: E402
 import pareto  # noqa: E402
@@ -34,7 +35,7 @@ def main(argv=None):
     shared = (["--quick"] if a.quick else []) + ["--out", str(a.out)]
     device = ["--device", a.device]
     plan = [] if a.device.startswith("cuda") else [(m, shared) for m in (beam, convergence,
-                                                                          energy)]
+                                                                          energy, cook)]
     plan += [(csm3, shared + device)] + ([] if a.no_pareto else [(pareto, shared + device)])
     total = time.perf_counter()
     for module, args in plan:

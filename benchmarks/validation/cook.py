@@ -1,0 +1,146 @@
+"""Cook's membrane, the linear plane-stress benchmark: a tapered panel in shear and bending.
+
+    python benchmarks/validation/cook.py [--quick] [--out docs]
+
+The panel (0, 0), (48, 44), (48, 60), (0, 44) (unit thickness), E = 1, ν = 1/3, plane stress,
+the left edge x = 0 clamped (u = v = 0), a uniform upward shear traction 1/16 on the right
+edge x = 48 (a resultant of 1). The quantity is the vertical displacement of the loaded edge's
+midpoint (48, 52), whose mesh-converged value in the literature is 23.96 (e.g. Bergan & Felippa
+1985 and the element studies after them; FinEtools' Cook tutorial uses 23.97). The top corner
+(48, 60) moves more (about 25.1 here): tables that quote 23.96 "at the tip" mean the midpoint.
+
+The mesh: an n × n rectangle of right-diagonal triangles mapped onto the panel,
+x = 48 s, y = 44 s + t (44 − 28 s) for (s, t) in [0, 1]² (n even, so that (48, 52) is a vertex).
+The material is ``Linear`` (small-strain Hooke; with the clever rewrite's forces this is linear
+P1 FEM or, with ``[scheme] strain = "edge"``, the edge-smoothed ES-FEM); the static solution is
+one ``ImplicitEuler`` step of Δt = 1e6 s with a vanishing density (the inertia term
+M/Δt² is 1e-24 of the stiffness: the step is a Newton solve of K u = f), then a second step
+that must not move it. Float64, CPU.
+
+Both strain schemes, n = 2, 4, 8, 16, 32, 64 (--quick: up to 16). Writes ``cook.csv`` and
+``cook.png`` into --out and prints the table: the midpoint displacement, its error against
+23.96, the observed order between successive meshes and the wall time of the solve.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/, for common.py
+import common  # noqa: E402
+
+REFERENCE = 23.96  # vertical displacement of (48, 52), the literature's converged value
+POINT = (48.0, 52.0)
+YOUNG, POISSON, SHEAR = 1.0, 1.0 / 3.0, 1.0 / 16.0  # [Pa], [-], [Pa]: a resultant of 1 N/m
+DT = 1.0e6  # [s]: a static step (inertia negligible)
+DENSITY = 1.0e-12  # [kg/m³]
+LEVELS = (2, 4, 8, 16, 32, 64)
+QUICK_LEVELS = (2, 4, 8, 16)
+SCHEMES = ("triangle", "edge")
+
+
+def cook_mesh(n: int):
+    """The n × n mapped mesh of the panel (sides ``left`` and ``right``)."""
+    from warp_fvm import rectangle
+    from warp_fvm.core.mesh import build_mesh
+
+    m = rectangle(1.0, 1.0, cells=(n, n), diagonal="right")
+    s, t = m.vertices[:, 0], m.vertices[:, 1]
+    vertices = np.column_stack([48.0 * s, 44.0 * s + t * (44.0 - 28.0 * s)])
+    sides = {name: np.unique(m.sides[name].ravel()) for name in ("left", "right")}
+    return build_mesh(vertices, m.triangles, sides)
+
+
+def solve(n: int, scheme: str, device: str = "cpu") -> dict:
+    """The static solution on the n × n mesh: the midpoint's vertical displacement and the
+    solve's wall time [s] (kernels compiled beforehand)."""
+    import warp_fvm as wf
+    from warp_fvm.solvers.implicit import NewtonOptions
+
+    mesh = cook_mesh(n)
+    builder = wf.ModelBuilder(mesh, wf.Linear(young=YOUNG, poisson=POISSON, density=DENSITY,
+                                              plane="stress"),
+                              precision="float64", scheme=scheme)
+    builder.fix("left")
+    builder.add_traction("right", (0.0, SHEAR))
+    model = builder.finalize(device)
+    solver = wf.ImplicitEuler(model, NewtonOptions(tolerance=1e-10, max_linear=50_000))
+    state = model.state()
+    solver.init_state(state)
+    start = time.perf_counter()
+    solver.step(state, state, DT)
+    seconds = time.perf_counter() - start
+    first = state.x.numpy().copy()
+    solver.step(state, state, DT)
+    vertex = int(np.argmin(np.sum((mesh.vertices - POINT) ** 2, axis=1)))
+    uy = float(first[vertex, 1] - mesh.vertices[vertex, 1])
+    return {"scheme": scheme, "n": n, "triangles": mesh.triangle_count, "uy": uy,
+            "error": uy / REFERENCE - 1.0, "seconds": seconds,
+            "restep": float(np.abs(state.x.numpy() - first).max())}
+
+
+def study(levels=LEVELS, schemes=SCHEMES) -> list[dict]:
+    """Every scheme on every mesh, with the observed order log2(|e_{n/2}| / |e_n|)."""
+    rows = []
+    for scheme in schemes:
+        solve(2, scheme)  # compiles the kernels outside the timing
+        previous = None
+        for n in levels:
+            row = solve(n, scheme)
+            row["order"] = (float(np.log2(abs(previous) / abs(row["error"])))
+                            if previous is not None else float("nan"))
+            previous = row["error"]
+            rows.append(row)
+    return rows
+
+
+def plot(rows: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for scheme in SCHEMES:
+        r = [x for x in rows if x["scheme"] == scheme]
+        ax.loglog([x["triangles"] for x in r], [abs(x["error"]) * 100 for x in r], "o-",
+                  label=f"{scheme} strain")
+    ax.axhline(1.0, color="grey", lw=0.8, ls="--")
+    ax.set_xlabel("triangles")
+    ax.set_ylabel(f"|u_y(48, 52) / {REFERENCE} - 1| [%]")
+    ax.set_title("Cook's membrane, linear plane stress")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv=None):
+    args = common.parser(__doc__, device=False, quick="meshes up to 16 x 16 (seconds)",
+                         out="docs").parse_args(argv)
+    from warp_fvm import quiet
+
+    quiet()
+    rows = study(QUICK_LEVELS if args.quick else LEVELS)
+    print(f"Cook's membrane, u_y at {POINT} against {REFERENCE} (float64, CPU)")
+    print(f"{'scheme':>8} {'n':>4} {'triangles':>9} {'u_y':>10} {'error':>8} {'order':>6} "
+          f"{'solve [s]':>9}")
+    for r in rows:
+        print(f"{r['scheme']:>8} {r['n']:4d} {r['triangles']:9d} {r['uy']:10.4f} "
+              f"{r['error'] * 100:+7.2f}% {r['order']:6.2f} {r['seconds']:9.3f}")
+    args.out.mkdir(parents=True, exist_ok=True)
+    common.write_csv(args.out / "cook.csv", rows,
+                     ["scheme", "n", "triangles", "uy", "error", "order", "seconds", "restep"])
+    try:
+        plot(rows, args.out / "cook.png")
+    except ImportError:
+        print("(no matplotlib: cook.png skipped)")
+    print(f"wrote {args.out / 'cook.csv'}")
+
+
+if __name__ == "__main__":
+    main()
