@@ -138,3 +138,45 @@ def test_a_damaged_result_json_runs_its_variant_again(damage, farmed, tmp_path, 
     assert json.loads((out / VARIANT.format(1) / "result.json").read_text())["status"] == "done"
     assert (out / VARIANT.format(1) / "series.csv").read_bytes() == series
     assert (out / "sweep.csv").read_bytes() == (farmed / "sweep.csv").read_bytes()
+
+
+KILL_SWEEP = ["sweep", "cantilever_traction", "--set", "material.young=[1e5,1.5e5,2e5,2.5e5]",
+              "--set", "time.duration=4", "--batch-size", "1", "--quiet"]
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    out = tmp_path_factory.mktemp("whole") / "s"
+    assert main([*KILL_SWEEP, "--out", str(out)]) == 0
+    return out
+
+
+def _files(folder):
+    return {p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*"))
+            if p.is_file() and p.name not in ("run.json", "sweep.json")}
+
+
+def test_a_farmed_sweep_killed_mid_variant_resumes_to_the_same_files(uninterrupted, tmp_path,
+                                                                      capfd):
+    """SIGKILL while the second variant runs (the first has its result.json): --resume takes
+    the stale lock over and every series.csv, USD stage and clip and sweep.csv equals the
+    uninterrupted sweep's byte for byte (run.json and sweep.json name their folder)."""
+    import signal
+    import time
+
+    out = tmp_path / "s"
+    proc = subprocess.Popen([sys.executable, "-m", "warp_fvm", *KILL_SWEEP, "--out", str(out)],
+                            env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    first = out / VARIANT.format(0) / "result.json"
+    deadline = time.time() + 120
+    while not first.exists():
+        assert proc.poll() is None and time.time() < deadline, proc.stderr.read()
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=60)
+    assert not (out / VARIANT.format(3) / "result.json").exists()  # killed before the end
+    assert main(["sweep", "--resume", str(out), "--quiet"]) == 0
+    lines = _lines(capfd)
+    assert len(lines) == 1 and lines[0].startswith("warning: ") and "taking over the lock" in \
+        lines[0], lines
+    assert _files(out) == _files(uninterrupted)
