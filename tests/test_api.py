@@ -219,6 +219,16 @@ def test_simulation_step_rejects_a_bad_count(cpu, n):
     assert sim.step_count == 2
 
 
+@pytest.mark.parametrize("variant", [-1, 1, 0.0, True])
+def test_a_bad_variant_index_is_refused(cpu, variant):
+    model = _builder().finalize(cpu)
+    sim = wf.Simulation.from_model(model, wf.SymplecticEuler(model), dt=1e-4)
+    for read in (sim.positions, sim.velocities, sim.fields):
+        with pytest.raises(IndexError, match=r"variant must be a whole number in \[0, 0\]"):
+            read(variant)
+    assert sim.positions(0).shape == (model.vertex_count, 2)
+
+
 def test_public_names_exist():
     for name in wf.__all__:
         assert hasattr(wf, name), name

@@ -86,7 +86,12 @@ class Model:
         return out
 
     def variant_slices(self, i: int) -> tuple[slice, slice]:
-        """(vertex slice, triangle slice) of variant i in the stacked arrays."""
+        """(vertex slice, triangle slice) of variant i in the stacked arrays; IndexError unless
+        0 <= i < variant_count."""
+        if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not (
+                0 <= i < self.variant_count):
+            raise IndexError(f"variant must be a whole number in [0, {self.variant_count - 1}], "
+                             f"got {i!r}")
         return (slice(int(self.vertex_offsets[i]), int(self.vertex_offsets[i + 1])),
                 slice(int(self.triangle_offsets[i]), int(self.triangle_offsets[i + 1])))
 
