@@ -229,6 +229,24 @@ def test_a_bad_variant_index_is_refused(cpu, variant):
     assert sim.positions(0).shape == (model.vertex_count, 2)
 
 
+@pytest.mark.parametrize("kwargs, words", [
+    ({"length": float("nan")}, "length must be a finite number"),
+    ({"height": 0.0}, "height must be a finite number"),
+    ({"length": "3"}, "length must be a finite number"),
+    ({"origin": (float("inf"), 0.0)}, "origin must be two finite numbers"),
+    ({"cells": (10**6, 10**6)}, "at most 20,000,000 cells"),
+])
+def test_rectangle_rejects_bad_input(kwargs, words):
+    args = {"length": 3.0, "height": 1.0, "cells": (2, 2), **kwargs}
+    with pytest.raises(ValueError, match=words):
+        wf.rectangle(args.pop("length"), args.pop("height"), **args)
+
+
+def test_simulation_needs_a_scene_object():
+    with pytest.raises(TypeError, match="scene must be a Scene"):
+        wf.Simulation("cantilever_gravity", "cpu")
+
+
 def test_public_names_exist():
     for name in wf.__all__:
         assert hasattr(wf, name), name

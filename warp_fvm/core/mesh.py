@@ -8,6 +8,8 @@ points. Every mesh has the side ``boundary`` (all boundary edges); the rectangle
 
 from __future__ import annotations
 
+import math
+import numbers
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -15,6 +17,7 @@ import numpy as np
 from ..errors import SceneError
 
 DIAGONALS = ("right", "left", "alternate")
+MAX_CELLS = 20_000_000  # rectangle cells (40M triangles: about 2.5 GB of device data)
 
 
 @dataclass(frozen=True)
@@ -153,9 +156,17 @@ def rectangle(length: float, height: float, *, cells=(1, 1), origin=(0.0, 0.0),
     upper-left, ``alternate`` switches between the two in a checkerboard.
     Vertex (ix, iy) has index iy·(nx+1) + ix.
     """
+    for name, value in (("length", length), ("height", height)):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (
+                math.isfinite(value) and value > 0):
+            raise ValueError(f"{name} must be a finite number of metres > 0, got {value!r}")
+    if not all(isinstance(c, numbers.Real) and math.isfinite(c) for c in origin):
+        raise ValueError(f"origin must be two finite numbers [m], got {origin!r}")
     nx, ny = int(cells[0]), int(cells[1])
     if nx < 1 or ny < 1:
         raise ValueError(f"cells must be >= 1, got {[nx, ny]}")
+    if nx * ny > MAX_CELLS:
+        raise ValueError(f"at most {MAX_CELLS:,} cells, got {nx} x {ny}")
     if diagonal not in DIAGONALS:
         raise ValueError(f"diagonal must be one of {DIAGONALS}, got {diagonal!r}")
     xs = origin[0] + length * np.arange(nx + 1) / nx

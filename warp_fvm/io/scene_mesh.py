@@ -11,7 +11,7 @@ from ..errors import SceneError, format_value
 from .schema import Table
 
 SHAPES = ("rectangle", "triangles")
-MAX_CELLS = 20_000_000  # rectangle cells (40M triangles: about 2.5 GB of device data)
+MAX_CELLS = meshlib.MAX_CELLS
 
 
 def read_mesh_table(t: Table) -> tuple[meshlib.TriMesh, tuple[float, float]]:
