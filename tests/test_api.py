@@ -247,6 +247,21 @@ def test_simulation_needs_a_scene_object():
         wf.Simulation("cantilever_gravity", "cpu")
 
 
+@pytest.mark.parametrize("kwargs, words", [
+    ({"dt": -1e-4}, "dt must be a finite number"),
+    ({"dt": float("nan")}, "dt must be a finite number"),
+    ({"output_every": 0}, "output_every must be a whole number"),
+    ({"output_every": 2.5}, "output_every must be a whole number"),
+    ({"other_model": True}, "another model"),
+])
+def test_from_model_rejects_bad_input(cpu, kwargs, words):
+    model = _builder().finalize(cpu)
+    solver = wf.SymplecticEuler(_builder().finalize(cpu) if kwargs.pop("other_model", False)
+                                else model)
+    with pytest.raises(ValueError, match=words):
+        wf.Simulation.from_model(model, solver, **{"dt": 1e-4, **kwargs})
+
+
 def test_public_names_exist():
     for name in wf.__all__:
         assert hasattr(wf, name), name

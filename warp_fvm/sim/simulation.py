@@ -23,6 +23,7 @@ from ..core.diagnostics import Frame, Reductions
 from ..core.fields import Fields, eval_fields
 from ..core.probes import probe_at
 from ..core.roundoff import round_off
+from ..solvers.base import check_dt
 from .checks import FailureDetector
 
 
@@ -65,6 +66,13 @@ class Simulation:
         probes: per variant a ``Probe`` or a tuple of them (global vertex indices; the first
         gives probe_ux/uy, the others ``Frame.probes``); default the middle of each variant's
         right end. scene: the scene it came from, if any (kept as ``.scene``)."""
+        check_dt(dt)
+        if isinstance(output_every, bool) or not isinstance(output_every, (int, np.integer)) \
+                or output_every < 1:
+            raise ValueError(f"output_every must be a whole number of steps >= 1, got "
+                             f"{output_every!r}")
+        if solver.model is not model:
+            raise ValueError("the solver was built for another model")
         self = cls.__new__(cls)
         if probes is None:
             probes = []
