@@ -47,7 +47,7 @@ class Example:
         """Set the control force: ``newtons`` upward in total on the tip vertices."""
         force = np.zeros((self.model.vertex_count, 2), dtype=np.float32)
         force[self.tip, 1] = newtons / len(self.tip)
-        self.control.force.assign(force)
+        self.control.set_force(force)
 
     def simulate(self) -> None:
         for _ in range(self.frame_steps):

@@ -95,7 +95,7 @@ def test_control_force_equals_the_same_traction(cpu):
     vertex, _, force, _ = with_traction.traction_entries
     f = np.zeros((bare.vertex_count, 2))
     np.add.at(f, vertex, force)
-    control.force.assign(f)
+    control.set_force(f)
     s1, s2 = with_traction.state(), bare.state()
     se1, se2 = wf.SymplecticEuler(with_traction), wf.SymplecticEuler(bare)
     for _ in range(40):
@@ -260,6 +260,17 @@ def test_from_model_rejects_bad_input(cpu, kwargs, words):
                                 else model)
     with pytest.raises(ValueError, match=words):
         wf.Simulation.from_model(model, solver, **{"dt": 1e-4, **kwargs})
+
+
+def test_control_set_force_checks_the_shape(cpu):
+    model = _builder().finalize(cpu)
+    control = model.control()
+    for bad in (np.ones((3, 2)), np.ones((model.vertex_count, 3)),
+                np.full((model.vertex_count, 2), np.nan)):
+        with pytest.raises(ValueError, match=f"force must be finite numbers of shape "
+                                             f"\\({model.vertex_count}, 2\\)"):
+            control.set_force(bad)
+    assert not control.force.numpy().any()  # nothing was copied
 
 
 def test_public_names_exist():

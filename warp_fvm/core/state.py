@@ -81,6 +81,16 @@ class Control:
     def __post_init__(self):
         self._struct = None
 
+    def set_force(self, force) -> None:
+        """Copy ``force`` [N], shape [vertex_count, 2] (finite), into ``force``: ValueError for
+        another shape (``wp.array.assign`` would copy a shorter array's rows and keep the rest)."""
+        f = np.asarray(force, dtype=np.float64)
+        n = self.force.shape[0]
+        if f.shape != (n, 2) or not np.isfinite(f).all():
+            raise ValueError(f"force must be finite numbers of shape ({n}, 2), got shape "
+                             f"{f.shape}")
+        self.force.assign(f)
+
     def arrays(self, kernels):
         """The ``ControlArrays`` struct, for kernel launches (cached; rebuilt when toggled)."""
         if self._struct is None or self._struct[0] != self.active:
