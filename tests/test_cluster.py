@@ -18,7 +18,7 @@ from conftest import ROOT, SCENES
 from warp_fvm import load_scene
 from warp_fvm.core.diagnostics import SERIES_COLUMNS
 from warp_fvm.cli import main
-from warp_fvm.cli.run import FarmProgress
+from warp_fvm.cli.sweep import FarmProgress
 from warp_fvm.sim.farm import Progress, SweepPlan, auto_batch_size
 from warp_fvm.sim.runner import OutputOptions, run_scene
 

@@ -29,7 +29,7 @@ import argparse  # noqa: E402
 import warnings  # noqa: E402
 
 from ..errors import OutputError, SceneError  # noqa: E402
-from . import render, run  # noqa: E402
+from . import render, run, sweep  # noqa: E402
 from .console import EXIT_INPUT, EXIT_INTERRUPTED, EXIT_OUTPUT, install_log_handler  # noqa: E402
 
 EPILOG = """\
@@ -47,7 +47,7 @@ examples:
 
 EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, as a shell reports a pipe closed early
 
-COMMANDS = {"run": run.cmd_run, "resume": run.cmd_resume, "sweep": run.cmd_sweep,
+COMMANDS = {"run": run.cmd_run, "resume": run.cmd_resume, "sweep": sweep.cmd_sweep,
             "scenes": run.cmd_scenes, "render": render.cmd_render}
 
 
