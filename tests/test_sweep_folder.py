@@ -180,3 +180,19 @@ def test_a_farmed_sweep_killed_mid_variant_resumes_to_the_same_files(uninterrupt
     assert len(lines) == 1 and lines[0].startswith("warning: ") and "taking over the lock" in \
         lines[0], lines
     assert _files(out) == _files(uninterrupted)
+
+
+def test_a_rerun_variant_leaves_no_partial_file_of_the_killed_attempt(farmed, tmp_path, capfd):
+    """A variant without result.json runs again; the partial files its killed attempt left
+    (OpenUSD's ``.NAME.partial.XXXXXX``, a series' ``.series.csv.partial.partial``) go."""
+    out = _copy(farmed, tmp_path)
+    folder = out / VARIANT.format(1)
+    (folder / "result.json").unlink()
+    litter = [folder / f".{VARIANT.format(1)}.partial.l2sYoU",
+              folder / ".series.csv.partial.partial"]
+    for p in litter:
+        p.write_bytes(b"")
+    assert main(["sweep", "--resume", str(out), "--quiet"]) == 0
+    assert _lines(capfd) == []
+    assert not any(p.exists() for p in litter)
+    assert _files(out) == _files(farmed)

@@ -42,7 +42,7 @@ from ..core import stability
 from ..core.diagnostics import SERIES_COLUMNS
 from .. import interrupts
 from ..errors import SceneError
-from ..io.layout import RunLock
+from ..io.layout import RunLock, remove_partials
 from ..io.safefile import atomic_write, output_errors, read_regular
 from ..io.scene import resolve_scene_path
 from ..io.scene_build import scene_omega_max
@@ -268,6 +268,8 @@ def run_batch(variants: list[tuple], out_dir, device=None, usd: bool = True,
             rows[i] = row
         else:
             todo.append((i, scene, overrides))
+            if (out_dir / scene.name).is_dir():  # a killed attempt's partial files
+                remove_partials(out_dir / scene.name, [scene.name])
     outputs = OutputOptions(usd=usd, plot=False)
     while todo:
         _, outcome = run_stacked(todo, device, out_dir, outputs, should_stop=should_stop,
