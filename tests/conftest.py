@@ -39,3 +39,11 @@ def beam(**over):
         else:
             scene[section] = value
     return scene
+
+
+def one_error_line(capfd) -> str:
+    """The one line on stderr (asserting that there is exactly one and no traceback)."""
+    captured = capfd.readouterr()
+    lines = [ln for ln in captured.err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "Traceback" not in captured.err, captured.err
+    return lines[0]

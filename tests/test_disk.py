@@ -9,6 +9,7 @@ from contextlib import contextmanager
 
 import pytest
 
+from conftest import one_error_line
 from warp_fvm.cli import main
 
 RUN = ["cantilever_gravity", "--quiet", "--no-plot", "--checkpoint-every", "4",
@@ -27,11 +28,6 @@ def tmpfs(path, size):
         subprocess.run(["umount", "-l", str(path)], capture_output=True)
 
 
-def _one_error(capfd):
-    captured = capfd.readouterr()
-    lines = [ln for ln in captured.err.splitlines() if ln.strip()]
-    assert len(lines) == 1 and "Traceback" not in captured.err, captured.err
-    return lines[0]
 
 
 def _litter(folder):
@@ -47,7 +43,7 @@ def test_a_full_disk_ends_with_exit_4_and_resumes_once_there_is_room(vtk, tmp_pa
     with tmpfs(tmp_path / "fs", "160k") as fs:
         out = fs / "o"
         assert main(["run", *RUN, "--out", str(out), *extra]) == 4
-        line = _one_error(capfd)
+        line = one_error_line(capfd)
         assert line.startswith(f"error: {out}/") and ": cannot write: No space left on device " \
             "(the run stopped at step " in line, line
         assert _litter(out) == [] and (out / "series.csv").exists()
@@ -90,7 +86,7 @@ def test_injected_write_errors_end_with_exit_4(code, match, after, tmp_path, cap
     monkeypatch.setattr(safefile, "open", _Failing(code, match, after), raising=False)
     out = tmp_path / "o"
     assert main(["run", *RUN, "--out", str(out), "--vtk"]) == 4
-    line = _one_error(capfd)
+    line = one_error_line(capfd)
     assert line.startswith(f"error: {out}/") and f"cannot write: {os.strerror(code)} " in line
     assert _litter(out) == [] and (out / "series.csv").exists()
 
@@ -109,6 +105,6 @@ def test_a_series_write_error_cuts_back_to_whole_rows(tmp_path, capfd, monkeypat
     monkeypatch.setattr(series, "_write", short)
     out = tmp_path / "o"
     assert main(["run", *RUN, "--out", str(out)]) == 4
-    assert "series.csv.partial: cannot write: No space left on device" in _one_error(capfd)
+    assert "series.csv.partial: cannot write: No space left on device" in one_error_line(capfd)
     rows = (out / "series.csv").read_text().split("\n")
     assert rows[-1] == "" and len(rows) == 1 + 6 + 1  # header, 6 whole rows, final newline

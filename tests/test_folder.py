@@ -13,19 +13,13 @@ import zipfile
 import numpy as np
 import pytest
 
-from conftest import ROOT
+from conftest import ROOT, one_error_line
 from warp_fvm.cli import main
 
 ENV = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONUNBUFFERED="1")
 SHORT = ["--set", "time.duration=0.1", "--quiet", "--no-plot"]
 
 
-def _err_line(capfd):
-    """The one line on stderr (asserting that there is exactly one and no traceback)."""
-    captured = capfd.readouterr()
-    lines = [ln for ln in captured.err.splitlines() if ln.strip()]
-    assert len(lines) == 1 and "Traceback" not in captured.err, captured.err
-    return lines[0]
 
 
 def _snapshot(folder):
@@ -48,7 +42,7 @@ def test_a_second_run_into_a_locked_folder_exits_2_naming_the_holder(tmp_path, c
                  ["resume", str(out), "--quiet"],
                  ["run", "free_compressed", "--out", str(out), "--overwrite", *SHORT]):
         assert main(argv) == 2
-        line = _err_line(capfd)
+        line = one_error_line(capfd)
         assert f"{out}: is in use by another run (pid {first.pid} on host " in line, line
     first.send_signal(signal.SIGINT)
     _, err = first.communicate(timeout=60)
@@ -66,7 +60,7 @@ def test_a_stale_lock_is_taken_over_with_a_warning(tmp_path, capfd):
     (out / ".warp-fvm.lock").write_text(json.dumps({"pid": dead.pid, "host": os.uname()[1],
                                                     "command": "run"}))
     assert main(["run", "free_compressed", "--out", str(out), *SHORT]) == 0
-    line = _err_line(capfd)
+    line = one_error_line(capfd)
     assert line.startswith(f"warning: {out}: taking over the lock of a run that is no longer "
                            f"running (pid {dead.pid} on host "), line
     assert not (out / ".warp-fvm.lock").exists() and (out / "series.csv").exists()
@@ -79,7 +73,7 @@ def test_a_folder_holding_another_run_is_refused_unless_overwrite(tmp_path, capf
     (out / "notes.txt").write_text("mine")
     before = _snapshot(out)
     assert main(["run", "free_compressed", "--out", str(out), *SHORT]) == 2
-    assert "holds another run" in _err_line(capfd) and _snapshot(out) == before
+    assert "holds another run" in one_error_line(capfd) and _snapshot(out) == before
     assert main(["run", "free_compressed", "--out", str(out), "--overwrite", *SHORT]) == 0
     capfd.readouterr()
     names = sorted(p.name for p in out.iterdir())
@@ -88,7 +82,7 @@ def test_a_folder_holding_another_run_is_refused_unless_overwrite(tmp_path, capf
     assert (out / "notes.txt").read_text() == "mine"
     # The old checkpoint cannot come back into the new run: there is none to resume from.
     assert main(["resume", str(out), "--quiet"]) == 2
-    assert "no checkpoint to resume from" in _err_line(capfd)
+    assert "no checkpoint to resume from" in one_error_line(capfd)
 
 
 @pytest.fixture(scope="module")
@@ -110,7 +104,7 @@ def test_a_checkpoint_of_another_run_is_refused(finished, tmp_path, capfd):
     shutil.copy(finished / "a" / "checkpoint.npz", b / "checkpoint.npz")
     before = _snapshot(b)
     assert main(["resume", str(b), "--quiet"]) == 2
-    assert _err_line(capfd) == (f"error: {b / 'checkpoint.npz'}: cannot read checkpoint: it "
+    assert one_error_line(capfd) == (f"error: {b / 'checkpoint.npz'}: cannot read checkpoint: it "
                                 f"belongs to another run (its scene, options or run id differ "
                                 f"from run.json)")
     assert _snapshot(b) == before
@@ -119,7 +113,7 @@ def test_a_checkpoint_of_another_run_is_refused(finished, tmp_path, capfd):
                  "--checkpoint-every", "3", "--set", "time.duration=0.1"]) == 0
     shutil.copy(finished / "a" / "checkpoint.npz", again / "checkpoint.npz")
     assert main(["resume", str(again), "--quiet"]) == 2
-    assert "belongs to another run" in _err_line(capfd)
+    assert "belongs to another run" in one_error_line(capfd)
 
 
 def _tamper_npz(path, edit):
@@ -167,7 +161,7 @@ def test_a_tampered_checkpoint_is_refused(case, finished, tmp_path, capfd):
     _tamper_npz(out / "checkpoint.npz", edit)
     before = _snapshot(out)
     assert main(["resume", str(out), "--quiet"]) == 2
-    line = _err_line(capfd)
+    line = one_error_line(capfd)
     assert line.startswith(f"error: {out / 'checkpoint.npz'}: cannot read checkpoint: ") \
         and words in line, line
     assert _snapshot(out) == before
@@ -195,7 +189,7 @@ def test_a_checkpoint_that_is_not_one_is_refused(case, finished, tmp_path, capfd
     else:
         path.mkdir()
     assert main(["resume", str(out), "--quiet"]) == 2
-    line = _err_line(capfd)
+    line = one_error_line(capfd)
     assert line.startswith(f"error: {path}: ") and ("cannot read checkpoint" in line or
                                                    "not a regular file" in line), line
 
@@ -233,7 +227,7 @@ def test_a_tampered_run_json_is_refused(case, finished, tmp_path, capfd):
     before = _snapshot(out)
     for argv in (["resume", str(out), "--quiet"], ["render", str(out)]):
         assert main(argv) == 2
-        line = _err_line(capfd)
+        line = one_error_line(capfd)
         assert line.startswith(f"error: {out / 'run.json'}: cannot read run.json: ") and \
             words in line, line
     assert _snapshot(out) == before
@@ -257,7 +251,7 @@ def test_the_output_path_is_checked_before_the_run(kind, tmp_path, capfd):
             pytest.skip("cannot mount a read-only tmpfs here (needs root)")
     try:
         assert main(["run", "free_compressed", "--out", out, *SHORT]) == 2
-        line = _err_line(capfd)
+        line = one_error_line(capfd)
         assert line.startswith("error: --out: ") and words in line, line
     finally:
         if kind == "read_only":
@@ -302,6 +296,6 @@ def test_resume_refuses_outputs_it_cannot_continue_whole(case, with_vtk, tmp_pat
     shutil.copytree(with_vtk, out)
     damage(out)
     assert main(["resume", str(out), "--quiet"]) == 2
-    line = _err_line(capfd)
+    line = one_error_line(capfd)
     assert line.startswith(f"error: {out}/") and words in line, line
     assert not (out / ".warp-fvm.lock").exists()
