@@ -51,7 +51,7 @@ def cook_mesh(n: int):
     m = rectangle(1.0, 1.0, cells=(n, n), diagonal="right")
     s, t = m.vertices[:, 0], m.vertices[:, 1]
     vertices = np.column_stack([48.0 * s, 44.0 * s + t * (44.0 - 28.0 * s)])
-    sides = {name: np.unique(m.sides[name].ravel()) for name in ("left", "right")}
+    sides = {name: m.side_vertices(name) for name in ("left", "right")}
     return build_mesh(vertices, m.triangles, sides)
 
 
@@ -59,6 +59,7 @@ def solve(n: int, scheme: str, device: str = "cpu") -> dict:
     """The static solution on the n × n mesh: the midpoint's vertical displacement and the
     solve's wall time [s] (kernels compiled beforehand)."""
     import warp_fvm as wf
+    from warp_fvm.core.probes import nearest_vertex
     from warp_fvm.solvers.implicit import NewtonOptions
 
     mesh = cook_mesh(n)
@@ -76,7 +77,7 @@ def solve(n: int, scheme: str, device: str = "cpu") -> dict:
     seconds = time.perf_counter() - start
     first = state.x.numpy().copy()
     solver.step(state, state, DT)
-    vertex = int(np.argmin(np.sum((mesh.vertices - POINT) ** 2, axis=1)))
+    vertex = nearest_vertex(mesh, POINT)
     uy = float(first[vertex, 1] - mesh.vertices[vertex, 1])
     return {"scheme": scheme, "n": n, "triangles": mesh.triangle_count, "uy": uy,
             "error": uy / REFERENCE - 1.0, "seconds": seconds,

@@ -140,15 +140,6 @@ def save_checkpoint(out_dir: Path, sim, hash_: str | None = None, *,
                  durable=durable)
 
 
-def checkpoint_step(out_dir: Path) -> int | None:
-    """The step of ``out_dir``'s checkpoint, or None without one (not validated)."""
-    try:
-        with np.load(Path(out_dir) / CHECKPOINT_FILE) as data:
-            return int(data["step"])
-    except (OSError, KeyError, ValueError, zipfile.BadZipFile, EOFError):
-        return None
-
-
 def load_checkpoint(out_dir: Path, sim, hash_: str | None = None, *,
                     total_steps: int | None = None) -> None:
     """Restore the state saved by ``save_checkpoint`` into ``sim`` (same scene and precision),

@@ -25,8 +25,9 @@ import re
 import socket
 from pathlib import Path
 
+from .. import interrupts
 from ..errors import OutputError, SceneError
-from .safefile import output_errors, remove_quietly
+from .safefile import MAX_RUN_INFO_BYTES, output_errors, read_regular, remove_quietly
 
 log = logging.getLogger("warp_fvm")
 
@@ -53,12 +54,12 @@ def stage_names(folder: Path) -> set[str]:
     """Names of the runs whose files are in ``folder``: the scene of its run.json, the stem of
     every ``N.usd`` beside an ``N_clips/manifest.usda`` and of every ``N.pvd`` beside ``vtk/``."""
     names = set()
-    try:
-        info = json.loads((folder / "run.json").read_text(encoding="utf-8"))
+    try:  # (a FIFO or an endless file as run.json is no run's: skipped, never read)
+        info = json.loads(read_regular(folder / "run.json", MAX_RUN_INFO_BYTES, what="run.json"))
         name = info["scene"]["name"]
         if isinstance(name, str) and safe_name(name):
             names.add(name)
-    except (OSError, ValueError, KeyError, TypeError, RecursionError):
+    except (SceneError, OSError, ValueError, KeyError, TypeError, RecursionError):
         pass
     try:
         for p in folder.iterdir():
@@ -213,7 +214,8 @@ class RunLock:
         self.created = False
 
     def __enter__(self) -> "RunLock":
-        self.acquire()
+        with interrupts.critical():  # a signal never leaves a half-taken lock
+            self.acquire()
         return self
 
     def __exit__(self, *exc) -> None:

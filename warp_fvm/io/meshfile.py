@@ -47,8 +47,6 @@ def read_mesh_file(path: Path, source: str, key: str = "mesh.path") -> TriMesh:
     except ImportError:
         raise SceneError("reading mesh files needs meshio (pip install meshio)", source,
                          key) from None
-    if not path.exists():
-        raise SceneError("no such mesh file", source, key, str(path))
     check_regular(path, MAX_MESH_BYTES, what="mesh file", source=source, key=key,
                   value=str(path))  # a FIFO would block meshio, /dev/zero fill the memory
     chatter = io.StringIO()  # meshio prints warnings (and may sys.exit) on bad files

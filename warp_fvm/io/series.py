@@ -80,10 +80,6 @@ class SeriesWriter:
         self._good = len(text)  # bytes of whole rows
         self._failed = False
 
-    @property
-    def closed(self) -> bool:
-        return self._fd is None
-
     def write(self, frame: Frame) -> None:
         data = (format_row(frame) + "\n").encode("utf-8")
         with output_errors(self.partial):

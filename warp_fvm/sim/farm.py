@@ -40,7 +40,6 @@ from pathlib import Path
 
 from ..core import stability
 from ..core.diagnostics import SERIES_COLUMNS
-from .. import interrupts
 from ..errors import SceneError
 from ..io.layout import RunLock, remove_partials
 from ..io.safefile import atomic_write, output_errors, read_regular
@@ -115,14 +114,9 @@ def read_plan(path: Path) -> dict:
 def claimed(plan: "SweepPlan"):
     """The sweep folder locked for this sweep (``io.layout.RunLock``: a second sweep or run
     there exits 2 naming the holder) and its plan saved, while the block runs."""
-    lock = RunLock(plan.out_dir, "sweep")
-    with interrupts.critical():
-        lock.acquire()
-    try:
+    with RunLock(plan.out_dir, "sweep"):
         plan.save()
         yield
-    finally:
-        lock.release()
 
 
 @dataclass

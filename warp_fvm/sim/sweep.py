@@ -22,6 +22,7 @@ isolate a failing variant instead.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import itertools
@@ -35,7 +36,6 @@ import warp as wp
 from ..core.diagnostics import SERIES_COLUMNS, Frame
 from ..core.probes import probe_at
 from ..errors import SceneError, SimulationFailure, format_value
-from .. import interrupts
 from ..io import checkpoint as ckpt
 from ..io.layout import RunLock
 from ..io.safefile import atomic_write
@@ -195,16 +195,9 @@ def run_sweep(variants: list[tuple[Scene, list[str]]], device=None, out_dir=None
     result = SweepResult(name, str(wp.get_device(device)), [o for _, o in variants],
                          [None] * len(variants), out_dir=out_dir)
     outputs = OutputOptions(usd=usd, plot=False, flush_seconds=flush_seconds)
-    lock = None if out_dir is None else RunLock(out_dir, "sweep")
-    if lock is not None:
-        with interrupts.critical():
-            lock.acquire()
-    try:
+    with RunLock(out_dir, "sweep") if out_dir is not None else contextlib.nullcontext():
         _run_variants(variants, device, out_dir, outputs, use_graph, one_by_one, should_stop,
                       result)
-    finally:
-        if lock is not None:
-            lock.release()
     return result
 
 
