@@ -159,8 +159,10 @@ def header(device="cpu") -> dict:
     device = _device(device)
     h = dict(device=str(device), device_name=device.name)
     if device.is_cuda:
-        driver = wp.get_cuda_driver_version()
-        h["cuda_driver"] = f"{driver // 1000}.{driver % 1000 // 10}" if driver else "unknown"
+        driver = wp.get_cuda_driver_version()  # (major, minor) in Warp >= 1.10, an int before
+        if isinstance(driver, int):
+            driver = (driver // 1000, driver % 1000 // 10) if driver else None
+        h["cuda_driver"] = ".".join(map(str, driver)) if driver else "unknown"
         smi = _command("nvidia-smi", "--query-gpu=driver_version", "--format=csv,noheader")
         if smi:
             h["nvidia_driver"] = smi.splitlines()[0]
