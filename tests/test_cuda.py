@@ -255,3 +255,35 @@ def test_cuda_auto_stepping_keeps_launches_until_measured():
     sim = Simulation(scene, "cuda:0")
     assert getattr(sim.solver, "resident", False) == CUDA_RESIDENT
     assert Simulation(scene, "cuda:0", stepping="resident").solver.resident
+
+
+def _series(folder):
+    import csv
+
+    with open(folder / "series.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+
+
+@pytest.mark.parametrize("precision, atol", [("float64", 1e-9), ("mixed", 1e-4)])
+def test_cuda_3d_cantilever_matches_cpu(tmp_path, precision, atol):
+    """The tet path (``sim/run3d.py``: TetModel, explicit solver, chunked graphs) on the GPU
+    against the CPU: same steps and frames, probe displacement and energies to round-off
+    (float64), to float32 round-off growth over 0.2 s (mixed: positions kept in float32)."""
+    from warp_fvm.sim.run3d import run_scene3d
+
+    scene = load_scene(SCENES / "cantilever_3d.toml",
+                       [f'precision="{precision}"', "time.duration=0.2"])
+    launching(f"3D cantilever {scene.mesh.tet_count} tets, explicit, {precision}, cuda:0")
+    a = run_scene3d(scene, "cpu", tmp_path / "cpu", usd=False)
+    b = run_scene3d(scene, "cuda:0", tmp_path / "gpu", usd=False)
+    assert (a.steps, a.total_steps) == (b.steps, b.total_steps) and a.dt == b.dt
+    assert a.failure is None and b.failure is None
+    sa, sb = _series(tmp_path / "cpu"), _series(tmp_path / "gpu")
+    np.testing.assert_array_equal(sa["step"], sb["step"])
+    scale = np.abs(sa["probe_uy"]).max()
+    assert scale > 1e-3  # the bar bends
+    for key in ("probe_ux", "probe_uy", "probe_uz"):
+        np.testing.assert_allclose(sb[key], sa[key], rtol=0, atol=atol * max(scale, 1.0))
+    for key in ("kinetic", "elastic", "external_work"):
+        np.testing.assert_allclose(sb[key], sa[key], rtol=100 * atol, atol=atol)
