@@ -15,7 +15,6 @@ import warp as wp
 from conftest import RESIDENT_ROUND_OFF, SCENES
 from cuda_watchdog import launching
 from warp_fvm import Simulation, load_scene
-from warp_fvm.solvers.resident import CUDA_RESIDENT
 
 wp.init()  # is_cuda_available needs it, at collection
 pytestmark = [pytest.mark.skipif(not wp.is_cuda_available(), reason="needs a CUDA device"),
@@ -249,12 +248,14 @@ def test_cuda_resident_block_sizes(lanes):
     _assert_round_off(res, plain, "float64", 300)
 
 
-def test_cuda_auto_stepping_keeps_launches_until_measured():
-    """``auto`` runs resident on CUDA only once ``CUDA_RESIDENT`` is set (after H100 timings)."""
+def test_cuda_auto_stepping_is_resident_where_measured_faster():
+    """``auto`` on CUDA: resident for 14×4 (112 triangles, measured 2× faster), launches for
+    50×12 (1,200 triangles, measured 2× slower resident); ``launches`` opts out."""
     scene = load_scene(SCENES / "cantilever_traction.toml")
-    sim = Simulation(scene, "cuda:0")
-    assert getattr(sim.solver, "resident", False) == CUDA_RESIDENT
-    assert Simulation(scene, "cuda:0", stepping="resident").solver.resident
+    assert Simulation(scene, "cuda:0").solver.resident
+    assert not getattr(Simulation(scene, "cuda:0", stepping="launches").solver, "resident", False)
+    big = load_scene(SCENES / "cantilever_traction.toml", ["mesh.cells=[50,12]"])
+    assert not getattr(Simulation(big, "cuda:0").solver, "resident", False)
 
 
 def _series(folder):

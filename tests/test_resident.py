@@ -108,6 +108,18 @@ def test_resident_is_chosen_automatically_and_refused_where_it_cannot_run(cpu):
         make_solver(small, stepping="fast")
 
 
+def test_cuda_rule_is_resident_for_small_bodies_and_wide_sweeps():
+    """``cuda_prefers_resident``: small bodies resident, large ones launched, a wide sweep of
+    medium bodies resident (the measured regimes of solvers/resident.py), monotone in size."""
+    from warp_fvm.solvers.resident import cuda_prefers_resident
+
+    assert cuda_prefers_resident(112, 1) and not cuda_prefers_resident(1200, 1)
+    assert cuda_prefers_resident(1200, 256) and not cuda_prefers_resident(5000, 256)
+    for variants in (1, 16, 256, 4096):
+        chosen = [cuda_prefers_resident(e, variants) for e in range(1, 9000, 7)]
+        assert chosen == sorted(chosen, reverse=True)  # resident up to a size, then launches
+
+
 def test_cli_stepping_flag(cpu, tmp_path, capsys):
     from warp_fvm.cli import main
 

@@ -8,10 +8,9 @@ one launch, its forces accumulated in shared memory. The physics is that of the 
 
 ``CAPACITIES`` bound the vertices of one variant (the shared force tile: 48 KB, the static
 shared memory of a CUDA block); ``choose_stepping`` picks resident stepping for explicit
-solvers on CUDA when the mesh fits and a variant has at most ``CUDA_RESIDENT_ELEMENTS`` force
-elements (beyond, one block per variant leaves the GPU underused and the grid-wide kernels
-win) once ``CUDA_RESIDENT`` is verified on a GPU, and not on the CPU (``CPU_RESIDENT``, measured
-by ``benchmarks/step_rate.py``).
+solvers on CUDA when the mesh fits and ``cuda_prefers_resident`` says one block per variant beats
+the grid-wide launches (its thresholds are measured, below), and not on the CPU
+(``CPU_RESIDENT``, measured by ``benchmarks/step_rate.py``).
 """
 
 from __future__ import annotations
@@ -25,15 +24,18 @@ from .resident_kernels import make_resident_kernels
 
 SHARED_BYTES = 48 * 1024  # static shared memory of one CUDA block
 CAPACITIES = (256, 1024, 2048, 4096)  # tile sizes compiled (vertices per variant)
-CUDA_RESIDENT_ELEMENTS = 8192  # force elements per variant up to which CUDA runs resident
 # On the CPU a graph-replayed launch costs about 0.12 µs, so per-phase launches are as fast as
 # one resident launch (benchmarks/step_rate.py --stepping launches,resident): auto keeps them.
 CPU_RESIDENT = False
-# On CUDA the first measurement hung: a tile element assignment (which holds a block barrier) sat
-# behind a per-lane branch (resident_kernels' docstring). It is fixed (take_force) and checked on
-# Warp's cooperative CPU blocks, but it has not run on a GPU yet, so auto keeps launches there
-# until a GPU run of tests/test_cuda.py passes and measures it faster; ``resident`` opts in.
-CUDA_RESIDENT = False
+# On CUDA (benchmarks/cuda_all.py, H100 and H200 alike, benchmarks/results/cuda/): one body of
+# 112 triangles steps in 2.39 µs resident against 4.76 µs launched (2.0x faster); 1,200 triangles
+# in 10.3 against 5.0-5.2 µs (2x slower). Resident time grows about 9.7 ns per element from
+# 1.3 µs, launches stay near 5 µs up to 8k triangles: the crossover is near 370 elements, and
+# auto stays below it. A sweep fills the GPU with one block per variant: 256 variants of 1,200
+# triangles run 2.1x faster resident (2.2e10 against 1.05e10 triangle-steps/s), of 112 7.7x.
+CUDA_RESIDENT_ELEMENTS = 256  # force elements of a variant up to which CUDA runs resident
+CUDA_SWEEP_VARIANTS = 256  # variants from which a sweep runs resident up to ...
+CUDA_SWEEP_ELEMENTS = 1200  # ... this many force elements per variant
 STEPPINGS = ("auto", "resident", "launches")
 
 
@@ -69,8 +71,16 @@ def choose_stepping(model, method: str, stepping: str = "auto") -> bool:
         return False
     if model.device.is_cuda:
         elements = int(np.max(np.diff(_element_offsets(model))))
-        return CUDA_RESIDENT and elements <= CUDA_RESIDENT_ELEMENTS
+        return cuda_prefers_resident(elements, model.variant_count)
     return CPU_RESIDENT
+
+
+def cuda_prefers_resident(elements: int, variants: int) -> bool:
+    """Whether one block per variant (``elements`` force elements each, ``variants`` of them)
+    beats per-phase launches on CUDA (the measured thresholds above)."""
+    if elements <= CUDA_RESIDENT_ELEMENTS:
+        return True
+    return variants >= CUDA_SWEEP_VARIANTS and elements <= CUDA_SWEEP_ELEMENTS
 
 
 def _element_offsets(model) -> np.ndarray:
