@@ -1,16 +1,16 @@
-"""The "same run" table: warp_fvm against its peers, same mesh, dt and step count (the benchmark
-beam), as in docs/performance.md#same-run-ours-against-numpy-and-newton.
+"""The "same run" table (docs/performance.md#same-run-ours-against-numpy-and-newton): warp_fvm
+against its peers on the benchmark beam, same mesh, dt and step count.
 
-Rows: ``ours`` (``Simulation``, a batch replayed from one graph), ``numpy``
-(``numpy_baseline.py``, host CPU), ``newton`` (``newton_peer.py``, where ``newton`` is
-importable) and ``floor``: the fewest bytes a step must move, 9 s·V + (12 + 5 s)·T for scalar
-size s [B] (x, v read and written and 1/M read per vertex; 3 int32 indices, D0⁻¹ and A_e per
-triangle; mixed: s = 8 for vertex data, 4 for triangle data), over the ``wp.copy`` bandwidth
-2·size/time [B/s]. A batch is ``steps`` steps (default 4e6 / triangles in [20, 2000], even); the
-implementations take turns (``harness.time_batches``). ``ours/this``: ours' steps/s over the
-row's (on the floor row: the share of the floor ours reaches).
+Rows: ``ours`` (``Simulation``, a batch replayed from one graph), ``numpy`` (``numpy_baseline``,
+host CPU), ``newton`` (``newton_peer``, where ``newton`` is importable) and ``floor``: the fewest
+bytes a step must move, 9 s·V + (12 + 5 s)·T for scalar size s [B] (x, v read and written and 1/M
+read per vertex; 3 int32 indices, D0⁻¹ and A_e per triangle; mixed: s = 8 for vertex data, 4 for
+triangle data), over the ``wp.copy`` bandwidth 2·size/time [B/s]. A batch: ``steps`` steps
+(default 4e6 / triangles in [20, 2000], even); the implementations take turns. ``ours/this``:
+ours' steps/s over the row's (on the floor row: the share of the floor ours reaches).
 """
 
+import functools
 import sys
 from pathlib import Path
 
@@ -34,8 +34,9 @@ def default_steps(triangles):
 
 
 def newton_peer_module():
+    """The newton_peer module, or None where ``newton`` is not importable."""
     try:
-        import newton_peer  # needs newton in this interpreter
+        import newton_peer
         return newton_peer
     except ImportError:
         return None
@@ -45,8 +46,8 @@ def copy_bandwidth(device, mib, repeats=10):
     """Device copy bandwidth [B/s]: bytes read + written by ``wp.copy``, median of repeats."""
     src = wp.ones(mib * 2**20 // 4, dtype=wp.float32, device=device)
     dst = wp.empty_like(src)
-    return 2 * src.capacity / harness.time_batch(harness.synced(lambda: wp.copy(dst, src), device),
-                                                 repeats)
+    copy = harness.synced(lambda: wp.copy(dst, src), device)
+    return 2 * src.capacity / harness.time_batch(copy, repeats)
 
 
 def floor_bytes(vertices, triangles, precision="float32"):
@@ -66,14 +67,13 @@ def measure(device, nx, ny, *, precision="float32", dt=1e-5, steps=None, repeats
     batches = {"ours": harness.synced(lambda: sim.step(steps), device)}
     modes = {"ours": "graph", "numpy": "host cpu", "floor": "bandwidth"}
     if "numpy" in peers:
-        batches["numpy"] = (lambda np_sim: lambda: np_sim.step(steps))(
-            numpy_baseline.NumpyFVM(scene))
+        batches["numpy"] = functools.partial(numpy_baseline.NumpyFVM(scene).step, steps)
     if "newton" in peers and newton is not None:
         beam = newton.NewtonBeam(scene, device)
         batches["newton"], modes["newton"] = harness.synced(lambda: beam.step(steps), device), \
             beam.mode
-    times = harness.time_batches(batches, repeats, min_seconds=min_seconds)
-    seconds = {k: t / steps for k, t in times.items()}
+    seconds = {k: t / steps for k, t in harness.time_batches(batches, repeats,
+                                                             min_seconds=min_seconds).items()}
     seconds["floor"] = floor_bytes(verts, tris, precision) / bandwidth
     if not np.isfinite(sim.positions()).all():
         print(f"warning: {nx}x{ny}: ours ends in a non-finite state (dt too large?)")
@@ -94,8 +94,7 @@ def plot(rows, path, title):
     for impl in dict.fromkeys(r["impl"] for r in rows):
         pts = sorted((r["triangles"], r["seconds_per_step"]) for r in rows if r["impl"] == impl)
         ax.loglog(*zip(*pts), "--" if impl == "floor" else "o-", label=impl)
-    ax.set_xlabel("triangles")
-    ax.set_ylabel("wall time per step [s]")
+    ax.set(xlabel="triangles", ylabel="wall time per step [s]")
     ax.set_title(title, fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()

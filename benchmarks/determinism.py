@@ -1,12 +1,8 @@
-"""Run-to-run determinism and its cost, per assembly mode, on one device.
-
-Each mode runs the same scene twice from the same start (``free_compressed`` on a finer mesh,
-float32, dt = 0.5 × the critical step at rest) and compares the final positions bit for bit:
-``atomic`` (scatter with float atomics, the default), ``atomic + deterministic`` (Warp's
-DeterministicMode.RUN_TO_RUN) and ``gather`` (one fused kernel, fixed summation order). Prints
-whether the repeats agree, their largest difference, and the step time of each mode: batches of
-100 steps replayed from a graph, the first (compiling, capturing) excluded, the median of the
-others (at least one), the faster of the two runs.
+"""Run-to-run determinism and its cost per assembly mode: ``free_compressed`` (float32, dt = 0.5 ×
+the critical step at rest) run twice per mode, the final positions compared bit for bit; modes
+``atomic`` (float atomics, the default), ``atomic + deterministic`` (Warp's RUN_TO_RUN mode) and
+``gather`` (one fused kernel, fixed summation order). Step time: batches of 100 steps replayed from
+a graph, the first (compiling, capturing) excluded, the median of the others (≥ 1), the faster run.
 """
 
 import numpy as np
@@ -16,16 +12,17 @@ from warp_fvm import Simulation, load_scene
 
 TABLE = harness.Table(("mode", 24, ""), ("repeats equal", 14, ""), ("max |dx| [m]", 13, ".3e"),
                       ("us/step", 9, ".2f"))
+MODES = {"atomic": (False, "atomic"), "atomic + deterministic": (True, "atomic"),
+         "gather": (False, "gather")}  # label: (deterministic, assembly)
 
 
 def run(device, cells, steps, deterministic, assembly, batch=100):
     """Final positions [m] after max(steps, 2 batch) steps, and the time per step [s]."""
-    nx, ny = cells
-    scene = load_scene("free_compressed", [f"mesh.cells=[{nx},{ny}]", 'time.dt="auto"',
+    scene = load_scene("free_compressed", [f"mesh.cells=[{cells[0]},{cells[1]}]", 'time.dt="auto"',
                                            "integrator.safety=0.5", "time.duration=1e3"])
     sim = Simulation(scene, device, deterministic=deterministic, assembly=assembly)
-    timed = harness.synced(lambda: sim.step(batch), device)
-    per_batch = harness.time_batch(timed, max(1, steps // batch - 1))
+    per_batch = harness.time_batch(harness.synced(lambda: sim.step(batch), device),
+                                   max(1, steps // batch - 1))
     return sim.positions(), per_batch / batch
 
 
@@ -36,13 +33,9 @@ def main():
     a = p.parse_args()
     device = harness.init_device(a.device)
     size, *cells = a.cells[0]
-    print(f"device {harness.describe(device)}, cells {size}, {a.steps} steps")
-    print(TABLE.header())
-    for label, det, assembly in (("atomic", False, "atomic"),
-                                 ("atomic + deterministic", True, "atomic"),
-                                 ("gather", False, "gather")):
-        x1, t1 = run(device, cells, a.steps, det, assembly)
-        x2, t2 = run(device, cells, a.steps, det, assembly)
+    print(f"device {harness.describe(device)}, cells {size}, {a.steps} steps\n{TABLE.header()}")
+    for label, mode in MODES.items():
+        (x1, t1), (x2, t2) = (run(device, cells, a.steps, *mode) for _ in range(2))
         print(TABLE.row(label, str(np.array_equal(x1, x2)), np.abs(x1 - x2).max(),
                         1e6 * min(t1, t2)))
 

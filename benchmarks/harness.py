@@ -1,23 +1,17 @@
-"""The one benchmark harness: timing, the results header, CSV/JSON/text writers, result paths,
+"""The one benchmark harness: timing, the results header, CSV/JSON/text writers and paths,
 tables, figures, the command-line options that repeat and the loop over meshes.
 
-Timing (``time_batches``): a *batch* is a callable doing a fixed amount of work, typically
-``sim.step(n)`` then a device synchronisation (``synced``). ``Simulation.step`` compiles the
-kernels and captures the graph of n steps on its first call, so every batch is first called
-``warmup`` times untimed. Then the batches take turns (so that bursts of machine noise hit them
-alike) for ``repeats`` rounds, and on until ``min_seconds`` of wall time have passed; each
-batch's result is the median (``best=True``: the minimum) wall time of one call [s].
-
-Header (``header``): every results file names the device and its model, the CUDA driver where
-there is one, the CPU model and its cores, the Warp, NumPy and Python versions, the git commit
-and the UTC date; a CSV carries it as leading ``# key: value`` lines (``read_csv`` skips them), a
-JSON file as its ``header`` key, a text table as its first lines.
-
-Scripts run as ``python benchmarks/NAME.py`` (so that ``import harness`` finds this file); the
-ones in ``validation/`` put this folder on ``sys.path`` first.
+``time_batches``: each batch (a callable doing fixed work, e.g. ``synced`` ``sim.step(n)``) is
+called ``warmup`` times untimed (compilation, graph capture), then the batches take turns (so
+machine noise hits them alike) for ``repeats`` rounds and until ``min_seconds`` have passed: the
+median (``best``: minimum) wall time of one call [s]. ``header``: the device and its model, the
+CUDA driver, the CPU model and cores, the Warp, NumPy and Python versions, the git commit and
+the UTC date; leading ``# key: value`` lines of a CSV or text table, a JSON file's ``header``.
+Scripts run as ``python benchmarks/NAME.py``; ``validation/`` ones put this folder on sys.path.
 """
 
 import argparse
+import contextlib
 import csv
 import functools
 import itertools
@@ -35,18 +29,15 @@ RESULTS = HERE / "results"
 GPU_MODELS = ("h100", "h200", "a100", "l40", "b200")
 
 
-# -- timing ------------------------------------------------------------------------------------
 def synced(step, device):
     """A batch: ``step()``, then wait until ``device`` has finished."""
     import warp as wp
-
     return lambda: (step(), wp.synchronize_device(device))
 
 
 def time_batches(batches: dict, repeats: int = 5, *, warmup: int = 1, min_seconds: float = 0.0,
                  best: bool = False) -> dict:
-    """{name: wall time of one call [s]} of each batch (module docstring): ``warmup`` untimed
-    calls each, then at least ``repeats`` (≥ 1) timed rounds, the median or (``best``) minimum."""
+    """{name: wall time of one call [s]} of each batch (module docstring), ≥ 1 timed round."""
     for batch in batches.values():
         for _ in range(warmup):
             batch()
@@ -69,8 +60,7 @@ def time_batch(batch, repeats: int = 5, **options) -> float:
 
 
 def rate_fields(seconds_per_step: float, triangles: int) -> dict:
-    """CSV fields of a step time [s]: seconds_per_step, steps_per_second,
-    triangle_steps_per_second."""
+    """CSV fields of a step time [s]: seconds_, steps_ and triangle_steps_per_second."""
     return dict(seconds_per_step=seconds_per_step, steps_per_second=1 / seconds_per_step,
                 triangle_steps_per_second=triangles / seconds_per_step)
 
@@ -80,13 +70,10 @@ def rate_cells(seconds_per_step: float, triangles: int) -> tuple:
     return 1e6 * seconds_per_step, 1 / seconds_per_step, triangles / seconds_per_step
 
 
-# -- devices and scenes ------------------------------------------------------------------------
 def init_device(name: str = "cpu"):
     """Quiet Warp, initialise it and return the device ``name`` (``cpu``, ``cuda:0``, ...)."""
     import warp as wp
-
     from warp_fvm import quiet
-
     quiet()
     wp.init()
     return wp.get_device(name)
@@ -94,19 +81,15 @@ def init_device(name: str = "cpu"):
 
 def _device(device):
     import warp as wp
-
-    return wp.get_device(str(device)) if not hasattr(device, "is_cpu") else device
+    return device if hasattr(device, "is_cpu") else wp.get_device(str(device))
 
 
 def device_tag(device) -> str:
-    """File-name suffix of a device's results: "" for the CPU, "_h100" on an H100, otherwise
-    "_" + the lower-case device model with non-alphanumerics dropped (``_a100``, ...)."""
-    device = _device(device)
-    if device.is_cpu:
+    """File-name suffix: "" on the CPU, else "_" + its GPU_MODELS entry or first 16 alnums."""
+    if (device := _device(device)).is_cpu:
         return ""
     name = device.name.lower()
-    return "_" + next((m for m in GPU_MODELS if m in name),
-                      "".join(ch for ch in name if ch.isalnum())[:16])
+    return "_" + next((m for m in GPU_MODELS if m in name), "".join(filter(str.isalnum, name))[:16])
 
 
 def describe(device) -> str:
@@ -120,32 +103,25 @@ def device_fields(device) -> dict:
 
 
 def benchmark_scene(nx: int, ny: int, precision: str = "float32", dt: float = 1e-5, *overrides):
-    """The clamped beam of the benchmarks: ``cantilever_gravity`` (3 m × 1.5 m, gravity, left side
-    fixed) on nx × ny cells with step dt [s], a duration (1000 s) no benchmark reaches, and any
-    further ``KEY=VALUE`` overrides."""
+    """``cantilever_gravity`` on nx × ny cells, step dt [s], 1000 s long, more KEY=VALUEs."""
     from warp_fvm import load_scene
-
     return load_scene("cantilever_gravity", [f"mesh.cells=[{nx},{ny}]", f'precision="{precision}"',
                                              f"time.dt={dt}", "time.duration=1000", *overrides])
 
 
-# -- the header --------------------------------------------------------------------------------
 def _command(*args) -> str:
-    try:
+    with contextlib.suppress(OSError, subprocess.SubprocessError):
         return subprocess.run(args, capture_output=True, text=True, timeout=10,
                               cwd=HERE).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return ""
+    return ""
 
 
 @functools.cache
 def _machine() -> dict:
     cpu = platform.processor() or platform.machine()
-    try:
+    with contextlib.suppress(OSError, StopIteration):
         cpu = next(line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo")
                    if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
     commit = _command("git", "rev-parse", "--short=12", "HEAD")
     dirty = commit and _command("git", "status", "--porcelain", "--untracked-files=no")
     return dict(cpu=cpu, cores=os.cpu_count(), commit=commit + ("+dirty" if dirty else ""))
@@ -155,7 +131,6 @@ def header(device="cpu") -> dict:
     """The results header of ``device`` (module docstring) as {key: text}."""
     import numpy as np
     import warp as wp
-
     device = _device(device)
     h = dict(device=str(device), device_name=device.name)
     if device.is_cuda:
@@ -163,8 +138,7 @@ def header(device="cpu") -> dict:
         if isinstance(driver, int):
             driver = (driver // 1000, driver % 1000 // 10) if driver else None
         h["cuda_driver"] = ".".join(map(str, driver)) if driver else "unknown"
-        smi = _command("nvidia-smi", "--query-gpu=driver_version", "--format=csv,noheader")
-        if smi:
+        if smi := _command("nvidia-smi", "--query-gpu=driver_version", "--format=csv,noheader"):
             h["nvidia_driver"] = smi.splitlines()[0]
     return dict(h, **_machine(), warp=wp.__version__, numpy=np.__version__,
                 python=platform.python_version(),
@@ -176,7 +150,6 @@ def header_text(device="cpu", prefix: str = "# ") -> str:
     return "".join(f"{prefix}{k}: {v}\n" for k, v in header(device).items())
 
 
-# -- results files -----------------------------------------------------------------------------
 def result_path(name: str, device="cpu", ext: str = "csv", folder: Path | None = None) -> Path:
     """``folder``/NAME<device tag or _cpu>.EXT, folder default benchmarks/results/."""
     return Path(folder or RESULTS) / f"{name}{device_tag(device) or '_cpu'}.{ext}"
@@ -188,15 +161,13 @@ def csv_path(args, device) -> Path:
 
 
 def _open(path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    (path := Path(path)).parent.mkdir(parents=True, exist_ok=True)
     return path
 
 
 def write_csv(path, rows: list[dict], columns=None, *, device="cpu", fmt=None) -> Path:
-    """Write ``rows`` to the CSV file ``path`` (its folder created) after the header of ``device``;
-    columns ``columns`` (default: the first row's keys; keys of a row outside ``columns`` are
-    left out); ``fmt`` (e.g. ``".4g"``) formats floats. Returns the path."""
+    """Write the header and ``rows`` (in ``columns``, default the first row's keys; other keys
+    left out; ``fmt``, e.g. ``".4g"``, formats floats) to the CSV ``path``. Returns the path."""
     with open(path := _open(path), "w", newline="") as f:
         f.write(header_text(device))
         w = csv.DictWriter(f, fieldnames=list(columns or rows[0]),
@@ -231,10 +202,8 @@ def write_text(path, text: str, *, device="cpu") -> Path:
     return path
 
 
-# -- tables and figures ------------------------------------------------------------------------
 class Table:
-    """A console table of columns, each (header, width, format spec): right-aligned, or
-    left-aligned where the width is negative."""
+    """A console table of columns (header, width [< 0: left-aligned], format spec)."""
 
     def __init__(self, *columns):
         self.columns = [(name, f"<{-w}" if w < 0 else f">{w}", spec) for name, w, spec in columns]
@@ -248,8 +217,7 @@ class Table:
 
 
 def rate_table() -> Table:
-    """The step-rate table: cells, triangles, µs/step, steps/s and triangle-steps/s (the values
-    of ``rate_cells``)."""
+    """The step-rate table: cells, triangles and the ``rate_cells`` values."""
     return Table(("cells", 10, ""), ("triangles", 10, ""), ("us/step", 10, ".2f"),
                  ("steps/s", 12, ",.0f"), ("tri-steps/s", 12, ".3g"))
 
@@ -257,24 +225,20 @@ def rate_table() -> Table:
 def figure(*args, **kwargs):
     """(fig, axes) of ``matplotlib.pyplot.subplots(*args, **kwargs)`` on the Agg backend."""
     import matplotlib
-
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
     return plt.subplots(*args, **kwargs)
 
 
 def save(fig, path, dpi: int = 120, **layout) -> Path:
     """Lay out (``tight_layout(**layout)``), save as ``path`` and close ``fig``."""
     import matplotlib.pyplot as plt
-
     fig.tight_layout(**layout)
     fig.savefig(_open(path), dpi=dpi)
     plt.close(fig)
     return Path(path)
 
 
-# -- command line and the loop over meshes -----------------------------------------------------
 def parse_sizes(text: str) -> list[tuple[str, int, int]]:
     """``"14x4,50x12"`` → [("14x4", 14, 4), ("50x12", 50, 12)]: (label, nx, ny) of each mesh."""
     return [(label, *(int(s) for s in label.split("x"))) for label in text.split(",")]
@@ -283,14 +247,9 @@ def parse_sizes(text: str) -> list[tuple[str, int, int]]:
 def parser(doc: str, *, device: bool | list = True, quick: str | None = None,
            out: Path | None = None, csv_file: str | None = None, sizes: str | None = None,
            steps: int | None = 200, repeats: int = 5) -> argparse.ArgumentParser:
-    """A script's parser, its help the module docstring ``doc``, with the options that repeat:
-
-    device: ``--device`` (default cpu; a list restricts the choices); quick: the help of a
-    ``--quick`` flag; out: the default of an ``--out`` folder; csv_file: the NAME of a ``--csv``
-    table, by default ``result_path(NAME, device)`` (``csv_path``); sizes: the default meshes of
-    ``--sizes`` (``parse_sizes``), with ``--steps`` per timed batch (default ``steps``),
-    ``--repeats`` (timed batches, at least) and ``--min-seconds`` (keep repeating until this
-    much wall time [s] has passed)."""
+    """A parser, help ``doc``, with: ``--device`` (a list: its choices), ``--quick`` (its help),
+    ``--out`` (its default), ``--csv`` (NAME: see ``csv_path``), ``--sizes`` (its default; see
+    ``parse_sizes``) with ``--steps`` per batch, ``--repeats`` and ``--min-seconds`` [s]."""
     p = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawTextHelpFormatter)
     if device:
         p.add_argument("--device", default="cpu", help="Warp device (cpu, cuda, cuda:1, ...)",
@@ -313,11 +272,9 @@ def parser(doc: str, *, device: bool | list = True, quick: str | None = None,
 
 
 def table_run(args, device, title: str, head: str, rows_of, line) -> list[dict]:
-    """Print ``title`` and ``head``, then for each mesh (label, nx, ny) of ``args.sizes`` the rows
-    ``rows_of(label, nx, ny)`` (a list of dicts) as ``line(row)``; write them all to
-    ``csv_path(args, device)`` and return them."""
-    print(title)
-    print(head)
+    """Print title, head and ``line(row)`` of each row of ``rows_of(label, nx, ny)`` (dicts) per
+    mesh of ``args.sizes``; write them all to ``csv_path(args, device)`` and return them."""
+    print(f"{title}\n{head}")
     rows = []
     for size in args.sizes:
         rows += (new := rows_of(*size))

@@ -1,8 +1,7 @@
-"""Preconditioners of the implicit solvers: Krylov iterations and wall time per step.
-
-The CSM beam of ``precision.py`` (0.35 m × 0.02 m StVK, 2800 triangles, clamped, g = 2 m/s²)
-with implicit Euler at dt = 0.01 s (250 × the explicit limit) in float64, ten steps from rest,
-for ``integrator.preconditioner`` = jacobi and fsai (and the triangle and edge schemes).
+"""Preconditioners of the implicit solvers: Krylov iterations and wall time per step, on the
+CSM beam of ``precision.py`` (0.35 m × 0.02 m StVK, 2800 triangles, clamped, g = 2 m/s²) in
+float64, implicit Euler at dt = 0.01 s (250 × the explicit limit), --steps (10) from rest, per
+strain scheme (triangle, edge) and ``integrator.preconditioner`` (jacobi, fsai).
 """
 
 import time
@@ -10,6 +9,9 @@ import time
 import harness
 from precision import beam_scene
 from warp_fvm import Simulation, parse_scene
+
+TABLE = harness.Table(("scheme", 9, ""), ("preconditioner", 15, ""), ("Newton/step", 12, ".2f"),
+                      ("Krylov/step", 12, ".0f"), ("s/step", 9, ".3f"), ("probe uy [m]", 14, ".8f"))
 
 
 def scene(preconditioner: str, strain: str) -> dict:
@@ -27,26 +29,19 @@ def main():
     p.add_argument("--steps", type=int, default=10)
     a = p.parse_args()
     device = harness.init_device(a.device)
-    table = harness.Table(("scheme", 9, ""), ("preconditioner", 15, ""),
-                          ("Newton/step", 12, ".2f"), ("Krylov/step", 12, ".0f"),
-                          ("s/step", 9, ".3f"), ("probe uy [m]", 14, ".8f"))
     print(f"device {harness.describe(device)}; {a.steps} implicit Euler steps of dt = 0.01 s")
-    print(table.header())
+    print(TABLE.header())
     rows = []
-    for strain in ("triangle", "edge"):
-        for pc in ("jacobi", "fsai"):
-            sim = Simulation(parse_scene(scene(pc, strain)), device)
-            start = time.perf_counter()
-            sim.step(a.steps)
-            wall = (time.perf_counter() - start) / a.steps
-            st = sim.solver.stats
-            uy = sim.diagnostics().probe_uy
-            rows.append(dict(**harness.device_fields(device), scheme=strain, preconditioner=pc,
-                             newton_per_step=st.newton / st.steps,
-                             krylov_per_step=st.linear / st.steps, seconds_per_step=wall,
-                             probe_uy=uy))
-            print(table.row(strain, pc, st.newton / st.steps, st.linear / st.steps, wall, uy),
-                  flush=True)
+    for strain, pc in ((s, pc) for s in ("triangle", "edge") for pc in ("jacobi", "fsai")):
+        sim = Simulation(parse_scene(scene(pc, strain)), device)
+        start = time.perf_counter()
+        sim.step(a.steps)
+        wall, st = (time.perf_counter() - start) / a.steps, sim.solver.stats
+        row = dict(scheme=strain, preconditioner=pc, newton_per_step=st.newton / st.steps,
+                   krylov_per_step=st.linear / st.steps, seconds_per_step=wall,
+                   probe_uy=sim.diagnostics().probe_uy)
+        rows.append(dict(**harness.device_fields(device), **row))
+        print(TABLE.row(*row.values()), flush=True)
     print(f"wrote {harness.write_csv(harness.csv_path(a, device), rows, device=device)}")
 
 

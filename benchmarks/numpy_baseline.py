@@ -10,11 +10,9 @@ The same scheme as warp_fvm (docs/scheme.md), vectorised over triangles and vert
     v ← v + Δt (f/M + g),  x ← x + Δt v                 free vertices only (fixed: 1/M = 0, no g)
 
 Tractions t [Pa] on a side add t·l/2 to each end vertex of each edge while start ≤ n Δt < stop.
-The 2 × 2 algebra is written out in components on [T] arrays and the scatter uses
-``np.bincount`` (each several times faster than batched ``@`` and ``np.add.at``), so this is a
-fair, not a naive, numpy peer. Arithmetic is in the scene's precision (float32 or float64); the
-scatter sums in float64. ``run(scene, steps)`` is the entry point of the tests; ``compare.py``
-times ``NumpyFVM.step`` as its numpy row.
+The 2 × 2 algebra is written out on [T] arrays and scattered with ``np.bincount`` (each several
+times faster than batched ``@`` and ``np.add.at``): a fair, not a naive, numpy peer, in the
+scene's precision (float32 or float64; the scatter sums in float64). ``run`` serves the tests.
 """
 
 import numpy as np
@@ -30,7 +28,7 @@ class NumpyFVM:
         s = self.dtype = np.dtype(scene.precision)
         mesh = scene.mesh
         X, T = mesh.vertices, mesh.triangles
-        self.tri, self.n = T, mesh.vertex_count
+        self.tri, self.n, fixed = T, mesh.vertex_count, fixed_mask(scene)
         area = signed_areas(X, T)
         dm = np.stack([X[T[:, 1]] - X[T[:, 0]], X[T[:, 2]] - X[T[:, 0]]], axis=-1)
         dm_inv = np.linalg.inv(dm)
@@ -40,7 +38,6 @@ class NumpyFVM:
         self.gc = [np.ascontiguousarray(self.g[:, a, b]) for a in (0, 1) for b in (0, 1)]
         self.corner_index = np.ascontiguousarray(T.T).ravel()  # all i, then all j, then all k
         mass = scene.material.density * np.bincount(T.ravel(), np.repeat(area / 3, 3), self.n)
-        fixed = fixed_mask(scene)
         self.inv_mass = np.where(fixed, 0.0, 1.0 / mass).astype(s)[:, None]
         gravity = np.asarray(scene.gravity or (0.0, 0.0))
         self.gravity = np.where(fixed[:, None], 0.0, gravity[None, :]).astype(s)
@@ -50,8 +47,7 @@ class NumpyFVM:
             e = mesh.sides[tr.side]
             half = 0.5 * np.linalg.norm(X[e[:, 1]] - X[e[:, 0]], axis=1)[:, None] * tr.value
             force = np.zeros((self.n, 2))
-            np.add.at(force, e[:, 0], half)
-            np.add.at(force, e[:, 1], half)
+            np.add.at(force, e.T, half)  # both ends of each edge
             self.tractions.append((s.type(tr.start), s.type(tr.stop), force.astype(s)))
         o = np.asarray(scene.origin)
         x = np.where(fixed[:, None], X, o + np.asarray(scene.stretch) * (X - o))

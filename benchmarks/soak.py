@@ -1,11 +1,9 @@
 """Soak: many steps of a scene through the full runner, sampling memory (RSS) and energy.
 
-The run writes series.csv at every output frame (and the USD stage with --usd, which grows by
-design: it holds every frame), but no energy plot (drawing it imports matplotlib after the last
-frame, which would count as growth). The process's resident memory [MiB] is sampled --samples
-times, with the wall time [s] since the start (model build and compilation included). Prints RSS
-at the start and the end, its growth after the first 10% of the run, and the total-energy band
-(max − min) over the first and the last 10% of the frames.
+The run writes series.csv every output frame (the USD stage too with --usd: it grows by design)
+but no energy plot (its matplotlib import would count as growth). RSS [MiB] and the wall time [s]
+since the start are sampled --samples times. Prints RSS at the start and end, its growth after the
+first 10% of the run, and the total-energy band (max − min) over the first and last 10% of frames.
 """
 
 import resource
@@ -32,18 +30,15 @@ def main():
     p.add_argument("--usd", action="store_true")
     a = p.parse_args()
     harness.init_device(a.device)
-    dt = load_scene(a.scene).time.dt
-    scene = load_scene(a.scene, [f"time.duration={a.steps * dt!r}"])
+    scene = load_scene(a.scene, [f"time.duration={a.steps * load_scene(a.scene).time.dt!r}"])
     every = scene.time.output_every
-    frames_total = -(-scene.time.steps // every)
-    stride = max(1, frames_total // a.samples)
+    stride = max(1, -(-scene.time.steps // every) // a.samples)  # frames per sample
     samples, start, calls = [], time.perf_counter(), [0]
 
     def sample() -> bool:  # called by the runner before each output frame's steps
         if calls[0] % stride == 0:
             samples.append((calls[0] * every, time.perf_counter() - start, rss_mib()))
-            print(f"step {samples[-1][0]:>10,}  {samples[-1][1]:8.1f} s  "
-                  f"RSS {samples[-1][2]:8.1f} MiB", flush=True)
+            print("step {:>10,}  {:8.1f} s  RSS {:8.1f} MiB".format(*samples[-1]), flush=True)
         calls[0] += 1
         return False
 
@@ -52,14 +47,12 @@ def main():
                        control=RunControl(should_stop=sample, keep_frames=False))
     samples.append((result.steps, time.perf_counter() - start, rss_mib()))
     series = np.genfromtxt(out / "series.csv", delimiter=",", names=True)
-    totals = series["total"]
+    totals, rss = series["total"], np.array([s[2] for s in samples])
     tenth = max(1, len(totals) // 10)
-    rss = np.array([s[2] for s in samples])
-    growth = rss[len(rss) // 10:].max() - rss[len(rss) // 10]
     print(f"\n{a.scene} on {a.device}: {result.steps:,} steps, {result.frame_count:,} frames in "
           f"{result.wall_time:.1f} s ({result.steps_per_second:,.0f} steps/s with outputs)")
     print(f"RSS start {rss[0]:.1f} MiB, end {rss[-1]:.1f} MiB, growth after the first 10%: "
-          f"{growth:+.2f} MiB")
+          f"{rss[len(rss) // 10:].max() - rss[len(rss) // 10]:+.2f} MiB")
     print(f"total-energy band: first 10% {np.ptp(totals[:tenth]):.4g} J, last 10% "
           f"{np.ptp(totals[-tenth:]):.4g} J (largest elastic energy "
           f"{series['elastic'].max():.4g} J)")

@@ -1,8 +1,6 @@
-"""Steps/s of the explicit StVK step on rectangle meshes, per device.
-
-Each size: a clamped beam with gravity (no outputs), steps replayed in batches of --steps (as a
-graph), warm-up excluded, the median of --repeats batches (``harness.time_batches``), with each
---stepping (resident where the mesh fits). Prints a table and writes CSV.
+"""Steps/s of the explicit StVK step on rectangle meshes, per device: the benchmark beam (no
+outputs) stepped in batches of --steps (replayed as a graph) with each --stepping (resident where
+the mesh fits), warm-up excluded, the median of --repeats (``harness.time_batches``).
 """
 
 import harness
@@ -16,9 +14,8 @@ def measure(device, nx, ny, steps, repeats, precision="float32", assembly="atomi
     """The CSV row of the benchmark beam on nx × ny cells (ValueError: resident does not fit)."""
     sim = Simulation(harness.benchmark_scene(nx, ny, precision), device, assembly=assembly,
                      stepping=stepping)
-    batch = harness.synced(lambda: sim.step(steps), device)
+    batch, tris = harness.synced(lambda: sim.step(steps), device), sim.model.triangle_count
     per_step = harness.time_batch(batch, repeats, min_seconds=min_seconds) / steps
-    tris = sim.model.triangle_count
     return dict(**harness.device_fields(device), precision=precision, assembly=assembly,
                 stepping=stepping, cells=f"{nx}x{ny}", triangles=tris,
                 **harness.rate_fields(per_step, tris))

@@ -1,10 +1,8 @@
 """Aggregate triangle-steps/s of K variants batched (``warp-fvm sweep``) against one by one.
 
-Each (size, K): K variants of a clamped beam under gravity with Young's moduli spread over
-1e5..2e5 Pa (no outputs). Batched: one ``stacked_simulation`` of the K stacked meshes, --steps
-steps replayed as one graph. One by one: K ``Simulation``s, each stepping --steps (its own
-graph), in turn. Warm-up (compile, capture) excluded; median of --repeats. Rate = K × triangles
-× steps / wall time. Prints a table and writes CSV.
+Each (size, K): K benchmark beams with Young's moduli spread over 1e5..2e5 Pa (no outputs), as one
+``stacked_simulation`` (--steps replayed as one graph) and as K ``Simulation``s stepping --steps
+each in turn. Warm-up excluded; median of --repeats. Rate = K × triangles × steps / wall time.
 """
 
 import numpy as np
