@@ -1,15 +1,15 @@
 """The "same run" table (docs/performance.md#same-run-ours-against-numpy-and-newton): warp_fvm
-against its peers on the benchmark beam, same mesh, dt and step count.
+against its peers on the benchmark beam, same mesh, dt and step count, taking turns.
 
-Rows: ``ours`` (``Simulation``, a batch replayed from one graph), ``numpy`` (``numpy_baseline``,
-host CPU), ``newton`` (``newton_peer``, where ``newton`` is importable) and ``floor``: the fewest
-bytes a step must move, 9 s·V + (12 + 5 s)·T for scalar size s [B] (x, v read and written and 1/M
-read per vertex; 3 int32 indices, D0⁻¹ and A_e per triangle; mixed: s = 8 for vertex data, 4 for
-triangle data), over the ``wp.copy`` bandwidth 2·size/time [B/s]. A batch: ``steps`` steps
-(default 4e6 / triangles in [20, 2000], even); the implementations take turns. ``ours/this``:
-ours' steps/s over the row's (on the floor row: the share of the floor ours reaches).
+Rows: ``ours`` (``Simulation``, one graph), ``numpy`` (``numpy_baseline``, host CPU), ``newton``
+(``newton_peer``, where importable) and ``floor``: the fewest bytes a step must move, 9 s·V +
+(12 + 5 s)·T for scalar size s [B] (x, v read and written, 1/M read per vertex; 3 int32 indices,
+D0⁻¹ and A_e per triangle; mixed: s = 8 for vertex data, 4 for triangle data), over the ``wp.copy``
+bandwidth 2·size/time [B/s]. A batch: ``steps`` steps (default 4e6 / triangles in [20, 2000],
+even). ``ours/this``: ours' steps/s over the row's (floor row: the share of the floor ours reaches).
 """
 
+import contextlib
 import functools
 import sys
 from pathlib import Path
@@ -35,11 +35,10 @@ def default_steps(triangles):
 
 def newton_peer_module():
     """The newton_peer module, or None where ``newton`` is not importable."""
-    try:
+    with contextlib.suppress(ImportError):
         import newton_peer
         return newton_peer
-    except ImportError:
-        return None
+    return None
 
 
 def copy_bandwidth(device, mib, repeats=10):
@@ -58,8 +57,7 @@ def floor_bytes(vertices, triangles, precision="float32"):
 
 def measure(device, nx, ny, *, precision="float32", dt=1e-5, steps=None, repeats=5,
             min_seconds=0.0, peers=(), newton=None, bandwidth) -> list[dict]:
-    """The CSV rows (ours, each peer, the floor) of nx × ny cells; ``newton``: the newton_peer
-    module (None: no Newton row)."""
+    """The CSV rows (ours, peers, floor) of nx × ny cells; ``newton``: newton_peer or None."""
     scene = harness.benchmark_scene(nx, ny, precision, dt)
     tris, verts = scene.mesh.triangle_count, scene.mesh.vertex_count
     steps = steps + steps % 2 if steps else default_steps(tris)

@@ -38,9 +38,8 @@ def synced(step, device):
 def time_batches(batches: dict, repeats: int = 5, *, warmup: int = 1, min_seconds: float = 0.0,
                  best: bool = False) -> dict:
     """{name: wall time of one call [s]} of each batch (module docstring), ≥ 1 timed round."""
-    for batch in batches.values():
-        for _ in range(warmup):
-            batch()
+    for batch in [b for b in batches.values() for _ in range(warmup)]:
+        batch()
     times = {name: [] for name in batches}
     start = time.perf_counter()
     for rounds in itertools.count(1):
@@ -186,8 +185,7 @@ def read_csv(path) -> list[dict]:
 
 def write_json(path, data, *, device="cpu") -> Path:
     """Write {"header": ..., "data": data} to ``path``. Returns the path."""
-    (path := _open(path)).write_text(json.dumps({"header": header(device), "data": data},
-                                                indent=1))
+    (path := _open(path)).write_text(json.dumps(dict(header=header(device), data=data), indent=1))
     return path
 
 

@@ -73,11 +73,9 @@ class NumpyFVM:
         gjx, gjy, gkx, gky = self.gc
         fjx, fjy = P00 * gjx + P01 * gjy, P10 * gjx + P11 * gjy  # f_j = P g_j
         fkx, fky = P00 * gkx + P01 * gky, P10 * gkx + P11 * gky  # f_k = P g_k
-        fx = np.concatenate([-(fjx + fkx), fjx, fkx])  # f_i = −(f_j + f_k)
-        fy = np.concatenate([-(fjy + fky), fjy, fky])
-        idx = self.corner_index
-        return np.stack([np.bincount(idx, fx, self.n), np.bincount(idx, fy, self.n)],
-                        axis=1).astype(self.dtype)
+        f = [np.bincount(self.corner_index, np.concatenate([-(fj + fk), fj, fk]), self.n)
+             for fj, fk in ((fjx, fkx), (fjy, fky))]  # f_i = −(f_j + f_k), x then y
+        return np.stack(f, axis=1).astype(self.dtype)
 
     def step(self, n=1):
         """Advance n symplectic Euler steps."""

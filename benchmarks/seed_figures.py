@@ -1,9 +1,8 @@
 """The frame pictures of docs/seed.md: the seed report's Figs. 9–16 and 21, made with `warp-fvm run`
 and `warp-fvm render` from the shipped scenes.
 
-``FIGURES``: gravity_steps.png (Figs. 9–12), traction_step500.png (Figs. 13–16, each picture on
-its own colour and arrow scales, keyed above it) and crush_last.png (Fig. 21: the last frame
-``crush`` writes before it stops, exit 3); grids of 2 × 2 pictures of 800 × 480 pixels, stored
+``FIGURES``: Figs. 9–12, 13–16 (each picture on its own colour and arrow scales) and 21 (the last
+frame ``crush`` writes before it stops, exit 3), as grids of 2 × 2 pictures of 800 × 480 pixels
 with a 256-colour palette.
 """
 
@@ -28,8 +27,7 @@ def _run(scene: str, out: Path, duration: float | None) -> int:
     from warp_fvm.cli import main
 
     args = ["run", scene, "--out", str(out), "--quiet", "--no-plot"]
-    if duration is not None:
-        args += ["--set", f"time.duration={duration}"]
+    args += [] if duration is None else ["--set", f"time.duration={duration}"]
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
         return main(args)  # crush's expected "simulation failed" line is not news
 
