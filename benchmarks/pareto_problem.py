@@ -11,6 +11,7 @@ critical step. Cost: wall seconds per simulated second of ``Simulation.step(outp
 alone, synchronised per batch, the first frame (compilation, capture) not timed.
 """
 
+import functools
 import math
 import time
 
@@ -18,12 +19,9 @@ import numpy as np
 
 import harness
 
-
-LENGTH, HEIGHT = 10.0, 1.0
-YOUNG, POISSON, DENSITY = 5.0e7, 0.3, 100.0
-GRAVITY = 9.81
-TRACTION = 2000.0
-DURATION = 1.5
+LENGTH, HEIGHT = 10.0, 1.0  # m
+YOUNG, POISSON, DENSITY = 5.0e7, 0.3, 100.0  # Pa, 1, kg/m³
+GRAVITY, TRACTION, DURATION = 9.81, 2000.0, 1.5  # m/s², Pa, s
 OUTPUT = 0.01  # s between recorded probe values (every candidate's output times are on this grid)
 PROBE = (LENGTH, -0.5 * HEIGHT)
 LOADS = ("gravity", "traction")
@@ -36,40 +34,33 @@ REFERENCE_NY, REFERENCE_FACTOR, REFERENCE_SCHEME, REFERENCE_DIAGONAL = 32, 0.25,
 DIAGONAL = {"triangle": "alternate", "edge": "right"}  # each scheme's better pattern
 TARGETS = (0.01, 0.003)  # relative errors whose cheapest configuration is named
 BUDGET = {"cpu": 10.0, "cuda": 1.0}  # s: the issue's wall-time targets per device kind
-
-_OMEGA: dict[tuple[int, str, str], float] = {}
+FRONT_RTOL = 0.01  # errors closer than 1% count as ties (below the reference's resolution)
+LOAD_KEYS = {"gravity": {"gravity": {"acceleration": [0.0, -GRAVITY]}},
+             "traction": {"traction": [{"side": "right", "value": [0.0, -TRACTION]}]}}
 
 
 def make_scene(load: str, ny: int, method: str = "verlet", dt: float = 1e-4,
                precision: str = "float64", every: int = 1, duration: float = DURATION,
                scheme: str = "triangle", diagonal: str = "alternate"):
+    """The cantilever under ``load`` on 5 ny × ny cells, step dt [s], duration [s]."""
     from warp_fvm import parse_scene
 
-    d = {"name": f"pareto_{load}", "precision": precision, "scheme": {"strain": scheme},
-         "mesh": {"length": LENGTH, "height": HEIGHT, "origin": [0.0, -0.5 * HEIGHT],
-                  "cells": [5 * ny, ny], "diagonal": diagonal},
-         "material": {"young": YOUNG, "poisson": POISSON, "density": DENSITY, "plane": "strain"},
-         "time": {"dt": dt, "duration": duration, "output_every": every},
-         "integrator": {"method": method},
-         "fixed": [{"side": "left"}], "probe": {"point": list(PROBE)}}
-    if load == "gravity":
-        d["gravity"] = {"acceleration": [0.0, -GRAVITY]}
-    elif load == "traction":
-        d["traction"] = [{"side": "right", "value": [0.0, -TRACTION]}]
-    else:
-        raise ValueError(load)
-    return parse_scene(d)
+    return parse_scene({
+        "name": f"pareto_{load}", "precision": precision, "scheme": {"strain": scheme},
+        "mesh": {"length": LENGTH, "height": HEIGHT, "origin": [0.0, -0.5 * HEIGHT],
+                 "cells": [5 * ny, ny], "diagonal": diagonal},
+        "material": {"young": YOUNG, "poisson": POISSON, "density": DENSITY, "plane": "strain"},
+        "time": {"dt": dt, "duration": duration, "output_every": every},
+        "integrator": {"method": method}, "fixed": [{"side": "left"}],
+        "probe": {"point": list(PROBE)}, **LOAD_KEYS[load]})
 
 
+@functools.cache
 def omega_max(ny: int, scheme: str = "triangle", diagonal: str = "alternate") -> float:
-    """ω_max [rad/s] of the ny mesh at rest (power iteration; the load does not enter)."""
+    """ω_max [rad/s] of the ny mesh at rest (the load does not enter)."""
     from warp_fvm.io.scene_build import scene_omega_max
 
-    key = (ny, scheme, diagonal)
-    if key not in _OMEGA:
-        _OMEGA[key] = scene_omega_max(make_scene("traction", ny, scheme=scheme,
-                                                 diagonal=diagonal))
-    return _OMEGA[key]
+    return scene_omega_max(make_scene("traction", ny, scheme=scheme, diagonal=diagonal))
 
 
 def limit(ny: int, method: str, scheme: str = "triangle", diagonal: str = "alternate") -> float:
@@ -82,13 +73,12 @@ def limit(ny: int, method: str, scheme: str = "triangle", diagonal: str = "alter
 
 
 def choose_dt(target: float, explicit: bool, output: float = OUTPUT) -> tuple[float, int]:
-    """(dt, steps per output frame) with output times on the ``output`` grid.
+    """(dt [s], steps per output frame) with output times on the ``output`` grid.
 
     Explicit: the largest output/n not above ``target`` (stay under the stability factor).
     Implicit: the nearest output/n or, above ``output``, the nearest multiple of it."""
     if target >= output and not explicit:
-        k = max(1, round(target / output))
-        return k * output, 1
+        return max(1, round(target / output)) * output, 1
     n = math.ceil(output / target - 1e-9) if explicit else max(1, round(output / target))
     return output / n, n
 
@@ -96,17 +86,16 @@ def choose_dt(target: float, explicit: bool, output: float = OUTPUT) -> tuple[fl
 def run_case(load: str, ny: int, method: str, dt: float, every: int, precision: str = "float64",
              device: str = "cpu", duration: float = DURATION, scheme: str = "triangle",
              diagonal: str = "alternate") -> dict:
-    """Run one candidate: probe displacement at every output frame, timed stepping."""
+    """Run one candidate: probe displacement [m] at every output frame, timed stepping."""
     from warp_fvm import Simulation, SimulationFailure
 
-    sc = make_scene(load, ny, method, dt, precision, every, duration, scheme, diagonal)
-    sim = Simulation(sc, device)
+    sim = Simulation(make_scene(load, ny, method, dt, precision, every, duration, scheme,
+                                diagonal), device)
     batch = harness.synced(lambda: sim.step(every), sim.device)
-    frames = max(1, round(sim.total_steps / every))
     times, u = [0.0], [(0.0, 0.0)]
     wall, timed_steps, failure = 0.0, 0, ""
     try:
-        for k in range(frames):
+        for k in range(max(1, round(sim.total_steps / every))):
             start = time.perf_counter()
             batch()
             if k > 0:  # the first frame compiles and captures the graph: not timed
@@ -125,6 +114,17 @@ def run_case(load: str, ny: int, method: str, dt: float, every: int, precision: 
                 newton_per_step=(stats.newton / max(stats.steps, 1)) if stats else float("nan"))
 
 
+def run_candidate(load: str, c: dict, device: str) -> dict:
+    """``run_case`` of candidate c (keys scheme, diagonal, method, ny, factor, precision; dt =
+    factor × the method's ``limit``, on the output grid), with its dt [s] added."""
+    kind = (c["scheme"], c["diagonal"])
+    dt, every = choose_dt(c["factor"] * limit(c["ny"], c["method"], *kind),
+                          c["method"] in EXPLICIT)
+    r = run_case(load, c["ny"], c["method"], dt, every, c["precision"], device,
+                 scheme=c["scheme"], diagonal=c["diagonal"])
+    return dict(r, dt=dt)
+
+
 def rms_error(times: np.ndarray, u: np.ndarray, ref_times: np.ndarray, ref_u: np.ndarray,
               output: float = OUTPUT) -> float:
     """RMS over t > 0 of |u(t) − u_ref(t)| at common output times (indices on the output grid)."""
@@ -136,9 +136,6 @@ def rms_error(times: np.ndarray, u: np.ndarray, ref_times: np.ndarray, ref_u: np
     a, b = np.array(pairs).T
     d = u[a] - ref_u[b]
     return float(np.sqrt(np.mean(np.sum(d * d, axis=1))))
-
-
-FRONT_RTOL = 0.01  # errors closer than 1% count as ties (below the reference's resolution)
 
 
 def pareto_front(cost, error, rtol: float = 0.0) -> np.ndarray:
@@ -181,10 +178,14 @@ def first_period(t: np.ndarray, uy: np.ndarray) -> float:
     return float(t[minima[1]] - t[minima[0]]) if len(minima) >= 2 else float("nan")
 
 
+def budget(device: str) -> float:
+    """The CSM3 wall-time target [s] of the device's kind (``BUDGET``)."""
+    return BUDGET["cuda" if str(device).startswith("cuda") else "cpu"]
+
+
 def within_budget(rows: list[dict], device: str) -> list[dict]:
-    """The most accurate CSM3 row whose cost is within the device's budget (as a list of at
-    most one)."""
-    budget = BUDGET["cuda" if str(device).startswith("cuda") else "cpu"]
-    ok = [r for r in rows if r["load"] == "csm3" and r["cost"] <= budget and not r["failure"]
-          and np.isfinite(r["relative_error"])]
+    """The most accurate CSM3 row whose cost is within ``budget(device)`` (a list of at most
+    one)."""
+    ok = [r for r in rows if r["load"] == "csm3" and r["cost"] <= budget(device)
+          and not r["failure"] and np.isfinite(r["relative_error"])]
     return [min(ok, key=lambda r: r["relative_error"])] if ok else []
