@@ -1,17 +1,11 @@
-"""Speed–accuracy chart: error against wall time for every strain scheme, mesh, integrator,
-precision and dt, on a reference cantilever (``pareto_problem.py``) and on Turek & Hron's CSM3.
-
-CSM3: each candidate is one run of ``validation/csm3_problem.run`` from release until the end of
-the first whole period of u_y(A), sampled every 1 ms; error = max(|amplitude error|, |frequency
-error|) of u_y(A) against the paper, cost = the wall time of that run [s] (the model's
-construction excluded), the targets of issue 16 being ≤ 10 s on the 2-core CPU, ≤ 1 s on one
-H100 (``pareto_problem.BUDGET``). The candidates of both problems:
-``pareto_report.candidates_text``.
-
-The cheapest configuration reaching 1 % and 0.3 % on each problem is re-timed (best of
-``--repeats``). Writes OUT/STEM.csv, STEM.json (reference checks), STEM.png and STEM.md, with
-STEM = ``pareto`` on the CPU and ``pareto_<gpu>`` on a GPU (``pareto_h100`` on an H100);
---replot redraws the PNG and the page from the CSV and JSON.
+"""Speed–accuracy chart (docs/pareto.md): error against wall time for every strain scheme, mesh,
+integrator, precision and dt, on a reference cantilever (``pareto_problem.py``) and on Turek &
+Hron's CSM3: one run of ``validation/csm3_problem.run`` from release to the end of the first whole
+period of u_y(A); error = max(|amplitude error|, |frequency error|) against the paper, cost = the
+run's wall time [s] (targets: ``pareto_problem.BUDGET``). The cheapest configuration reaching 1 %
+and 0.3 % on each problem is re-timed (best of ``--repeats``). Writes OUT/STEM.csv, STEM.json
+(reference checks), STEM.png and STEM.md, STEM = ``pareto`` on the CPU, ``pareto_<gpu>`` on a GPU
+(``pareto_h100`` on an H100); --replot redraws the PNG and the page from the CSV and JSON.
 """
 
 import math
@@ -21,11 +15,8 @@ import time
 import numpy as np
 
 import harness
+import pareto_problem as P
 import pareto_report
-from pareto_problem import (EXPLICIT, IMPLICIT, LOADS, PRECISIONS, PROBLEMS, REFERENCE_FACTOR,
-                            REFERENCE_NY, REFERENCE_SCHEME, REFERENCE_DIAGONAL, SCHEMES, DIAGONAL,
-                            TARGETS, cheapest, first_period, limit, mark_front, rms_error,
-                            run_candidate, within_budget)
 
 sys.path.insert(0, str(harness.HERE / "validation"))
 import csm3_problem  # noqa: E402
@@ -38,19 +29,26 @@ TRIANGLE_MESHES = ((70, 4), (140, 8), (280, 16))
 WIDE = ((100, 8), (140, 8))  # meshes that also get rk4, float64 and a smaller step
 LARGE = 4000  # triangles above which only the two cheapest kinds run
 KEYS = ("scheme", "diagonal", "method", "ny", "factor", "precision")  # of a candidate
+COLUMNS = ("load", "device", "scheme", "diagonal", "method", "precision", "ny", "cells",
+           "triangles", "dt", "factor", "dt_over_limit", "dt_over_se_limit", "steps", "wall_s",
+           "wall_per_simulated_s", "cost", "rms_error_m", "relative_error", "uy_amplitude_error",
+           "frequency_error", "uy_mean_error", "newton_per_step", "pareto", "best_cost",
+           "best_wall_s", "best_of", "failure")
+INTS = ("ny", "triangles", "steps")
+TEXT = ("load", "device", "scheme", "diagonal", "method", "precision", "cells", "pareto",
+        "failure")
 
 
 def candidates(quick: bool) -> list[dict]:
-    """Every candidate of the study (per load case): {KEYS: values}, factor the dt over the
-    method's predicted critical step."""
+    """Every cantilever candidate (per load): {KEYS: values}, factor = dt / the method's limit."""
     factors = {1: (0.9, 0.25), 2: (0.9, 0.25)} if quick else {
         1: (0.9, 0.5, 0.25), 2: (0.9, 0.5, 0.25), 4: (0.9, 0.5, 0.25), 8: (0.9, 0.5)}
-    plans = {ny: [(m, f, p) for m in EXPLICIT for f in fs for p in PRECISIONS]
+    plans = {ny: [(m, f, p) for m in P.EXPLICIT for f in fs for p in P.PRECISIONS]
              for ny, fs in factors.items()}  # cheap meshes: every explicit combination
     if not quick:  # ny = 16: seconds to tens of seconds each; the cheapest kinds only
         plans[16] = [(m, 0.9, p) for m in ("symplectic_euler", "verlet")
                      for p in ("float32", "mixed")] + [("rk4", 0.9, "mixed")]
-    out = [(s, DIAGONAL[s], m, ny, f, p) for s in SCHEMES for ny, plan in plans.items()
+    out = [(s, P.DIAGONAL[s], m, ny, f, p) for s in P.SCHEMES for ny, plan in plans.items()
            for m, f, p in plan]
     # The edge scheme on the other pattern, for comparison: the two cheapest kinds.
     out += [("edge", "alternate", "symplectic_euler", ny, 0.9, p)
@@ -59,22 +57,21 @@ def candidates(quick: bool) -> list[dict]:
     # step on the 2-core CPU, so float64 only, large steps, and few meshes.
     implicit = {"triangle": [(1, 32)] if quick else [(1, 2), (1, 8), (1, 32), (2, 32)],
                 "edge": [] if quick else [(4, 32)]}
-    out += [(s, DIAGONAL[s], m, ny, f, "float64") for s, plan in implicit.items()
-            for m in IMPLICIT for ny, f in plan]
+    out += [(s, P.DIAGONAL[s], m, ny, f, "float64") for s, plan in implicit.items()
+            for m in P.IMPLICIT for ny, f in plan]
     return [dict(zip(KEYS, c)) for c in out]
 
 
 def candidate_row(load: str, c: dict, device: str, note: dict) -> dict:
-    """Run candidate c and return its CSV row (error against the reference run note["ref"],
-    relative to note["peak"] [m])."""
-    r = run_candidate(load, c, device)
-    dt, ref, kind = r["dt"], note["ref"], (c["scheme"], c["diagonal"])
-    err = rms_error(r["times"], r["u"], ref["times"], ref["u"]) if not r["failure"] else math.nan
+    """Run candidate c: its CSV row (error against note["ref"], relative to note["peak"] [m])."""
+    r = P.run_candidate(load, c, device)
+    dt, kind = r["dt"], (c["scheme"], c["diagonal"])
+    err = P.run_error(r, note["ref"]) if not r["failure"] else float("nan")
     cost = r["wall"] / r["simulated"] if r["simulated"] > 0 else float("nan")
     return dict({k: c[k] for k in KEYS}, load=load, device=device, triangles=r["triangles"],
                 cells=f"{5 * c['ny']}x{c['ny']}", dt=dt,
-                dt_over_limit=dt / limit(c["ny"], c["method"], *kind),
-                dt_over_se_limit=dt / limit(c["ny"], "symplectic_euler", *kind),
+                dt_over_limit=dt / P.limit(c["ny"], c["method"], *kind),
+                dt_over_se_limit=dt / P.limit(c["ny"], "symplectic_euler", *kind),
                 steps=r["timed_steps"], wall_s=r["wall"], wall_per_simulated_s=cost, cost=cost,
                 rms_error_m=err, relative_error=err / note["peak"],
                 newton_per_step=r["newton_per_step"], failure=r["failure"])
@@ -82,47 +79,42 @@ def candidate_row(load: str, c: dict, device: str, note: dict) -> dict:
 
 def study(device: str, quick: bool, log=print) -> tuple[list[dict], dict]:
     """The rows of every cantilever candidate and the notes (reference checks) of each load;
-    notes[load]["ref"] is the reference run, for the re-timing only."""
-    ref_ny = 8 if quick else REFERENCE_NY
-    notes = {"reference_ny": ref_ny, "reference_scheme": REFERENCE_SCHEME,
-             "reference_diagonal": REFERENCE_DIAGONAL}
+    notes[load]["ref"]: the reference run, kept for the re-timing."""
+    ny = 8 if quick else P.REFERENCE_NY
+    notes = {"reference_ny": ny, "reference_scheme": P.REFERENCE_SCHEME,
+             "reference_diagonal": P.REFERENCE_DIAGONAL}
     rows = []
-    for load in LOADS:
+    for load in P.LOADS:
         t0 = time.perf_counter()
-        ref, coarse, coarse_dt, coarser = [run_candidate(load, dict(
-            scheme=REFERENCE_SCHEME, diagonal=REFERENCE_DIAGONAL, method="verlet",
-            ny=ref_ny // k, factor=f * REFERENCE_FACTOR, precision="float64"), device)
+        ref, coarse, coarse_dt, coarser = [P.run_candidate(load, dict(
+            scheme=P.REFERENCE_SCHEME, diagonal=P.REFERENCE_DIAGONAL, method="verlet",
+            ny=ny // k, factor=f * P.REFERENCE_FACTOR, precision="float64"), device)
             for k, f in ((1, 1), (2, 1), (2, 2), (4, 1))]
-
-        def diff(a, b):
-            return rms_error(a["times"], a["u"], b["times"], b["u"])
-
-        mesh_check = diff(coarse, ref)
-        ratio = diff(coarser, coarse) / mesh_check
-        peak = float(np.max(np.linalg.norm(ref["u"], axis=1)))
+        mesh_check = P.run_error(coarse, ref)
+        ratio = P.run_error(coarser, coarse) / mesh_check
         n = notes[load] = dict(
-            peak=peak, ref_dt=ref["dt"], ref_failure=ref["failure"], mesh_check=mesh_check,
+            peak=float(np.max(np.linalg.norm(ref["u"], axis=1))), ref_dt=ref["dt"],
+            ref_failure=ref["failure"], mesh_check=mesh_check,
             order=math.log2(ratio) if ratio > 1 else float("nan"),
             ref_error=mesh_check / (ratio - 1) if ratio > 1 else float("nan"),
-            dt_check=diff(coarse_dt, coarse), ref_wall=time.perf_counter() - t0,
-            period=first_period(ref["times"], ref["u"][:, 1]))
-        log(f"[{load}] reference {REFERENCE_SCHEME} {REFERENCE_DIAGONAL} ny={ref_ny} "
-            f"dt={ref['dt']:.3e}: peak |u| {peak:.4f} m, ny={ref_ny // 2} differs by "
-            f"{mesh_check:.2e} m RMS, dt×2 at ny={ref_ny // 2} by {n['dt_check']:.2e} m, "
-            f"observed order {n['order']:.2f}, reference error ≈ {n['ref_error']:.1e} m "
+            dt_check=P.run_error(coarse_dt, coarse), ref_wall=time.perf_counter() - t0,
+            period=P.first_period(ref["times"], ref["u"][:, 1]))
+        log(f"[{load}] reference {P.REFERENCE_SCHEME} {P.REFERENCE_DIAGONAL} ny={ny} "
+            f"dt={ref['dt']:.3e}: peak |u| {n['peak']:.4f} m, ny={ny // 2} differs by "
+            f"{mesh_check:.2e} m RMS, dt×2 at ny={ny // 2} by {n['dt_check']:.2e} m, observed "
+            f"order {n['order']:.2f}, reference error ≈ {n['ref_error']:.1e} m "
             f"({n['ref_wall']:.0f} s)")
         n["ref"] = ref
         for c in candidates(quick):
-            rows.append(row := candidate_row(load, c, device, n))
+            rows.append(r := candidate_row(load, c, device, n))
             log(f"  {c['scheme']:8s} {c['diagonal']:9s} {c['method']:17s} ny={c['ny']} "
-                f"{c['precision']:7s} dt={row['dt']:.3e} ({row['dt_over_limit']:.2f}× limit): "
-                f"relative error {row['relative_error']:.2e}, {row['cost']:.3e} s/s "
-                f"{row['failure']}")
+                f"{c['precision']:7s} dt={r['dt']:.3e} ({r['dt_over_limit']:.2f}× limit): "
+                f"relative error {r['relative_error']:.2e}, {r['cost']:.3e} s/s {r['failure']}")
     return rows, notes
 
 
 def csm3_candidates(quick: bool) -> list[Config]:
-    """The CSM3 runs: every mesh of each scheme in the cheapest kinds, a few more on some."""
+    """The CSM3 runs: each mesh in the cheapest kinds, Verlet to LARGE triangles, more on WIDE."""
     if quick:
         return [Config(70, 4, "edge"), Config(70, 4, "edge", precision="float32"),
                 Config(70, 4, "triangle")]
@@ -134,25 +126,21 @@ def csm3_candidates(quick: bool) -> list[Config]:
                 kinds.append(("verlet", "mixed", 0.9))
             if scheme == "edge" and (nx, ny) in WIDE:
                 kinds += [("verlet", "float32", 0.9), ("rk4", "mixed", 0.9),
-                          ("symplectic_euler", "float64", 0.9),
-                          ("symplectic_euler", "mixed", 0.5)]
+                          ("symplectic_euler", "float64", 0.9), ("symplectic_euler", "mixed", 0.5)]
             out += [Config(nx, ny, scheme, m, p, f) for m, p, f in kinds]
     return out
 
 
 def csm3_row(c: Config, device: str) -> dict:
-    """Run the CSM3 configuration c: its row of ``COLUMNS`` (and its ``config``)."""
-    r = csm3_problem.run(c, device)
-    return dict(load="csm3", device=device, scheme=c.scheme, method=c.method,
-                precision=c.precision, ny=c.ny, cells=c.cells, triangles=r["triangles"],
-                dt=r["dt"], factor=c.factor, dt_over_limit=r["dt_over_limit"],
-                dt_over_se_limit=float("nan"), steps=r["steps"], wall_s=r["wall_s"],
-                wall_per_simulated_s=r["wall_s"] / r["simulated"] if r["simulated"] else np.nan,
-                cost=r["wall_s"], rms_error_m=float("nan"),
-                relative_error=r["error"] if not r["failure"] else float("nan"),
-                uy_amplitude_error=r["uy_amplitude_error"], frequency_error=r["frequency_error"],
-                uy_mean_error=r["uy_mean_error"], newton_per_step=float("nan"),
-                failure=r["failure"], diagonal=c.diagonal, config=c)
+    """Run the CSM3 configuration c: its CSV row (and, for the re-timing, its ``config``)."""
+    r, nan = csm3_problem.run(c, device), float("nan")
+    return dict({k: getattr(c, k) for k in KEYS}, load="csm3", device=device, cells=c.cells,
+                **{k: r[k] for k in ("triangles", "dt", "dt_over_limit", "steps", "wall_s",
+                                     "uy_amplitude_error", "frequency_error", "uy_mean_error")},
+                wall_per_simulated_s=r["wall_s"] / r["simulated"] if r["simulated"] else nan,
+                cost=r["wall_s"], relative_error=r["error"] if not r["failure"] else nan,
+                dt_over_se_limit=nan, rms_error_m=nan, newton_per_step=nan,
+                failure=r["failure"], config=c)
 
 
 def csm3_study(device: str, quick: bool = False, log=print) -> list[dict]:
@@ -168,31 +156,18 @@ def csm3_study(device: str, quick: bool = False, log=print) -> list[dict]:
 
 
 def retime(rows: list[dict], notes: dict, device: str, repeats: int, log=print) -> None:
-    """Re-run the cheapest row of each problem and target ``repeats`` − 1 more times and set its
-    ``best_cost`` to the least cost seen (``best_wall_s`` the matching wall time)."""
-    named = {id(r): r for load in PROBLEMS for t in TARGETS
-             if (r := cheapest(rows, load, t)) is not None}
-    named.update({id(r): r for r in within_budget(rows, device)})
+    """Run the cheapest row of each problem and target (and ``within_budget``'s) ``repeats`` − 1
+    more times; set its ``best_cost`` and ``best_wall_s`` to the least seen, ``best_of``."""
+    named = {id(r): r for load in P.PROBLEMS for t in P.TARGETS
+             if (r := P.cheapest(rows, load, t)) is not None}
+    named.update({id(r): r for r in P.within_budget(rows, device)})
     for r in named.values():
-        costs, walls = [r["cost"]], [r["wall_s"]]
-        for _ in range(repeats - 1):
-            again = csm3_row(r["config"], device) if r["load"] == "csm3" else \
-                candidate_row(r["load"], r, device, notes[r["load"]])
-            costs.append(again["cost"])
-            walls.append(again["wall_s"])
+        again = [csm3_row(r["config"], device) if r["load"] == "csm3" else
+                 candidate_row(r["load"], r, device, notes[r["load"]]) for _ in range(repeats - 1)]
+        costs, walls = zip(*[(x["cost"], x["wall_s"]) for x in [r] + again])
         r["best_cost"], r["best_wall_s"], r["best_of"] = min(costs), min(walls), len(costs)
         log(f"re-timed {r['load']} {r['scheme']} {r['cells']} {r['method']} {r['precision']}: "
             f"cost {', '.join(f'{c:.3g}' for c in costs)}")
-
-
-COLUMNS = ("load", "device", "scheme", "diagonal", "method", "precision", "ny", "cells",
-           "triangles", "dt", "factor", "dt_over_limit", "dt_over_se_limit", "steps", "wall_s",
-           "wall_per_simulated_s", "cost", "rms_error_m", "relative_error", "uy_amplitude_error",
-           "frequency_error", "uy_mean_error", "newton_per_step", "pareto", "best_cost",
-           "best_wall_s", "best_of", "failure")
-INTS = ("ny", "triangles", "steps")
-TEXT = ("load", "device", "scheme", "diagonal", "method", "precision", "cells", "pareto",
-        "failure")
 
 
 def read_results(out, stem: str) -> tuple[list[dict], dict]:
@@ -202,7 +177,7 @@ def read_results(out, stem: str) -> tuple[list[dict], dict]:
         for k in COLUMNS:
             if k not in TEXT:
                 r[k] = int(r[k]) if k in INTS else float(r.get(k) or "nan")
-    mark_front(rows)  # recomputed, so that a change of FRONT_RTOL needs no rerun
+    P.mark_front(rows)  # recomputed, so that a change of FRONT_RTOL needs no rerun
     return rows, harness.read_json(out / f"{stem}.json")
 
 
@@ -215,8 +190,7 @@ def main(argv=None):
     p.add_argument("--stem", help="file name stem (default pareto, pareto_<gpu> on a GPU)")
     a = p.parse_args(argv)
     device = harness.init_device(a.device)
-    stem = a.stem or "pareto" + harness.device_tag(device)
-    out = a.out
+    stem, out = a.stem or "pareto" + harness.device_tag(device), a.out
     out.mkdir(parents=True, exist_ok=True)
     if a.replot:
         rows, notes = read_results(out, stem)
@@ -224,9 +198,9 @@ def main(argv=None):
         start = time.perf_counter()
         rows, notes = study(a.device, a.quick)
         rows += csm3_study(a.device, a.quick)
-        mark_front(rows)
+        P.mark_front(rows)
         retime(rows, notes, a.device, a.repeats)
-        for load in LOADS:  # the reference runs were kept for the re-timing only
+        for load in P.LOADS:  # the reference runs were kept for the re-timing only
             notes[load].pop("ref")
         notes["runtime_s"] = time.perf_counter() - start
         harness.write_json(out / f"{stem}.json", notes, device=device)

@@ -1,14 +1,9 @@
-"""The reference cantilever of the speed–accuracy study (``pareto.py``): the problem, one
-candidate's run, its error and the Pareto front (docs/pareto.md#problems states them in full).
+"""The reference cantilever of the speed–accuracy study (``pareto.py``): the scene, one
+candidate's timed run, its error and the Pareto front; docs/pareto.md#problems states them in full.
 
-A cantilever L = 10 m, h = 1 m clamped on its left end, E = 5e7 Pa, ν = 0.3, ρ = 100 kg/m³, plane
-strain, StVK, from rest, under self-weight or a constant downward end traction of 2000 Pa, for
-T = 1.5 s (about two periods); probe: the bottom-right corner. Meshes 5 ny × ny cells (ny = 1 …
-16), ``triangle`` strain on alternate diagonals, ``edge`` on right ones. Error: the RMS over the
-output times (every 0.01 s) of |u_probe − u_ref|, relative to the reference's peak |u|; the
-reference is Verlet, float64, edge strain on 160 × 32 right-diagonal cells at a quarter of its
-critical step. Cost: wall seconds per simulated second of ``Simulation.step(output_every)``
-alone, synchronised per batch, the first frame (compilation, capture) not timed.
+A 10 m × 1 m StVK cantilever (plane strain) under self-weight or an end traction, 1.5 s from rest,
+probed at its bottom-right corner every ``OUTPUT`` s. Error: the RMS over the output times of
+|u_probe − u_ref| [m]; cost: wall seconds of ``Simulation.step`` per simulated second.
 """
 
 import functools
@@ -64,8 +59,7 @@ def omega_max(ny: int, scheme: str = "triangle", diagonal: str = "alternate") ->
 
 
 def limit(ny: int, method: str, scheme: str = "triangle", diagonal: str = "alternate") -> float:
-    """Predicted critical step [s] of an explicit method (the symplectic-Euler one for
-    implicit)."""
+    """Predicted critical step [s] of ``method`` (symplectic Euler's for an implicit one)."""
     from warp_fvm.core.stability import critical_dt
 
     return critical_dt(omega_max(ny, scheme, diagonal),
@@ -73,10 +67,8 @@ def limit(ny: int, method: str, scheme: str = "triangle", diagonal: str = "alter
 
 
 def choose_dt(target: float, explicit: bool, output: float = OUTPUT) -> tuple[float, int]:
-    """(dt [s], steps per output frame) with output times on the ``output`` grid.
-
-    Explicit: the largest output/n not above ``target`` (stay under the stability factor).
-    Implicit: the nearest output/n or, above ``output``, the nearest multiple of it."""
+    """(dt [s], steps per output frame) on the ``output`` grid: explicit, the largest output/n
+    ≤ ``target``; implicit, the nearest output/n or, above ``output``, multiple of it."""
     if target >= output and not explicit:
         return max(1, round(target / output)) * output, 1
     n = math.ceil(output / target - 1e-9) if explicit else max(1, round(output / target))
@@ -117,12 +109,10 @@ def run_case(load: str, ny: int, method: str, dt: float, every: int, precision: 
 def run_candidate(load: str, c: dict, device: str) -> dict:
     """``run_case`` of candidate c (keys scheme, diagonal, method, ny, factor, precision; dt =
     factor × the method's ``limit``, on the output grid), with its dt [s] added."""
-    kind = (c["scheme"], c["diagonal"])
-    dt, every = choose_dt(c["factor"] * limit(c["ny"], c["method"], *kind),
+    dt, every = choose_dt(c["factor"] * limit(c["ny"], c["method"], c["scheme"], c["diagonal"]),
                           c["method"] in EXPLICIT)
-    r = run_case(load, c["ny"], c["method"], dt, every, c["precision"], device,
-                 scheme=c["scheme"], diagonal=c["diagonal"])
-    return dict(r, dt=dt)
+    return dict(run_case(load, c["ny"], c["method"], dt, every, c["precision"], device,
+                         scheme=c["scheme"], diagonal=c["diagonal"]), dt=dt)
 
 
 def rms_error(times: np.ndarray, u: np.ndarray, ref_times: np.ndarray, ref_u: np.ndarray,
@@ -138,12 +128,14 @@ def rms_error(times: np.ndarray, u: np.ndarray, ref_times: np.ndarray, ref_u: np
     return float(np.sqrt(np.mean(np.sum(d * d, axis=1))))
 
 
-def pareto_front(cost, error, rtol: float = 0.0) -> np.ndarray:
-    """Mask of the points that no other point dominates; NaNs are never on the front.
+def run_error(run: dict, ref: dict) -> float:
+    """``rms_error`` [m] of the ``run_case`` result run against the result ref."""
+    return rms_error(run["times"], run["u"], ref["times"], ref["u"])
 
-    j dominates i when cost_j ≤ cost_i and error_j ≤ (1 + rtol) error_i, and j is strictly
-    cheaper or strictly more accurate (rtol = 0: the usual Pareto dominance; rtol > 0 treats
-    errors within rtol as equal, so the cheaper of two such points wins)."""
+
+def pareto_front(cost, error, rtol: float = 0.0) -> np.ndarray:
+    """Mask of the points that no other dominates (NaNs never on it): j dominates i when
+    cost_j ≤ cost_i, error_j ≤ (1 + rtol) error_i and j is strictly cheaper or more accurate."""
     cost, error = np.asarray(cost, float), np.asarray(error, float)
     ok = np.isfinite(cost) & np.isfinite(error)
     front = ok.copy()
@@ -168,7 +160,7 @@ def cheapest(rows: list[dict], load: str, target: float) -> dict | None:
     """The cheapest row of ``load`` whose relative error is at most ``target`` (None if none)."""
     ok = [r for r in rows if r["load"] == load and r["relative_error"] <= target
           and not r["failure"]]
-    return min(ok, key=lambda r: r["cost"]) if ok else None
+    return min(ok, key=lambda r: r["cost"], default=None)
 
 
 def first_period(t: np.ndarray, uy: np.ndarray) -> float:
@@ -179,13 +171,12 @@ def first_period(t: np.ndarray, uy: np.ndarray) -> float:
 
 
 def budget(device: str) -> float:
-    """The CSM3 wall-time target [s] of the device's kind (``BUDGET``)."""
+    """The CSM3 wall-time target [s] of the device's kind."""
     return BUDGET["cuda" if str(device).startswith("cuda") else "cpu"]
 
 
 def within_budget(rows: list[dict], device: str) -> list[dict]:
-    """The most accurate CSM3 row whose cost is within ``budget(device)`` (a list of at most
-    one)."""
+    """[The most accurate CSM3 row whose cost is within ``budget(device)``], or []."""
     ok = [r for r in rows if r["load"] == "csm3" and r["cost"] <= budget(device)
           and not r["failure"] and np.isfinite(r["relative_error"])]
     return [min(ok, key=lambda r: r["relative_error"])] if ok else []

@@ -73,12 +73,6 @@ def plot(rows, notes, path: Path, device: str):
     harness.save(fig, path, dpi=110, rect=(0, 0.1, 1, 1))
 
 
-def machine(device: str) -> str:
-    h = harness.header(device)
-    return h["device_name"] if h["device"].startswith("cuda") else \
-        f"{h['cpu']}, {h['cores']} cores (shared)"
-
-
 def _config(r: dict, sep: str = " | ") -> str:
     return sep.join((r["scheme"], f"{r['cells']} {r['diagonal']}", r["method"], r["precision"],
                      f"{r['dt']:.3e}", f"{r['dt_over_limit']:.2f}"))
@@ -134,23 +128,14 @@ def target_lines(rows, device: str) -> list[str]:
 def write_md(rows, notes, path: Path, stem: str, command: str, device: str, runtime: float,
              quick: bool):
     """STEM.md, the page of the study (``runtime`` [s]: that of the whole study)."""
-    ny, half = notes["reference_ny"], notes["reference_ny"] // 2
-    lines = [
-        "# Speed–accuracy chart", "", f"Regenerate (this page, `{stem}.csv`, `{stem}.png`):", "",
-        "```sh", command, "```", "",
-        f"Device `{device}`: {machine(device)}. Whole study: {runtime / 60:.1f} min"
-        f"{' (--quick)' if quick else ''}. " + prose(
-            """Timings on the shared 2-core development VM are noisy (other jobs share the cores;
-            expect up to 2× between runs); errors are deterministic. The same study on a GPU:
-            `--device cuda` writes `pareto_<gpu>.*` (on an H100 [pareto_h100.md](pareto_h100.md),
-            whose present version predates this study and awaits that run)."""
-            if device == "cpu" else """Each output frame is one graph launch plus a
-            synchronisation, so the smallest meshes are launch-bound."""), "",
-        "## Cheapest configuration by target", "",
-        prose("""Relative error: the reference cantilever's RMS probe error over its peak |u|;
-        CSM3's max(|amplitude error|, |frequency error|) of u_y(A) against the paper. Cost: wall
-        seconds per simulated second (cantilever), wall seconds of the run (CSM3); the named
-        configurations were re-timed and the best run is given."""), ""]
+    ny, half, h = notes["reference_ny"], notes["reference_ny"] // 2, harness.header(device)
+    machine = h["device_name"] if h["device"].startswith("cuda") else \
+        f"{h['cpu']}, {h['cores']} cores (shared)"
+    lines = ["# Speed–accuracy chart", "", f"Regenerate (this page, `{stem}.csv`, `{stem}.png`):",
+             "", "```sh", command, "```", "",
+             f"Device `{device}`: {machine}. Whole study: {runtime / 60:.1f} min"
+             f"{' (--quick)' if quick else ''}. " + prose(CPU if device == "cpu" else GPU), "",
+             "## Cheapest configuration by target", "", prose(RELATIVE_ERROR), ""]
     lines += target_lines(rows, device) + ["", "## Problems", "", prose(f"""Clamped cantilever
         L = {P.LENGTH:g} m, h = {P.HEIGHT:g} m, E = {P.YOUNG:g} Pa, ν = {P.POISSON}, ρ =
         {P.DENSITY:g} kg/m³, plane strain, StVK, from rest; (a) gravity {P.GRAVITY} m/s², (b) a
@@ -162,17 +147,15 @@ def write_md(rows, notes, path: Path, stem: str, command: str, device: str, runt
         reference is velocity Verlet, float64, the {notes['reference_scheme']} scheme on ny =
         {ny} {notes.get('reference_diagonal', 'alternate')} diagonals at {P.REFERENCE_FACTOR} ×
         its critical step. Cost: `Simulation.step` only (first frame excluded, synchronised per
-        batch, no outputs)."""), "", prose("""CSM3: `benchmarks/validation/csm3_problem.py` and
-        [validation.md](validation.md#6-turek--hrons-csm3): from release to the end of the first
-        whole period, the estimator's mean, amplitude and frequency; cost = the wall time of that
-        run (stepping, probe reads every 1 ms, failure checks)."""), "",
+        batch, no outputs)."""), "", prose(CSM3), "",
         f"| load | peak |u_ref| [m] | first period [s] | ref dt [s] | ny={half} vs ref (RMS) [m] | "
         f"dt × 2 at ny={half} (RMS) [m] | observed order | estimated reference error [m] | "
         "relative |", "|---|---|---|---|---|---|---|---|---|"]
-    lines += [f"| {load} | {n['peak']:.4f} | {n['period']:.2f} | {n['ref_dt']:.3e} | "
-              f"{n['mesh_check']:.2e} | {n['dt_check']:.2e} | {n['order']:.2f} | "
-              f"{n['ref_error']:.1e} | {n['ref_error'] / n['peak']:.1e} |"
-              for load, n in ((load, notes[load]) for load in P.LOADS)]
+    for load in P.LOADS:
+        n = notes[load]
+        lines.append(f"| {load} | {n['peak']:.4f} | {n['period']:.2f} | {n['ref_dt']:.3e} | "
+                     f"{n['mesh_check']:.2e} | {n['dt_check']:.2e} | {n['order']:.2f} | "
+                     f"{n['ref_error']:.1e} | {n['ref_error'] / n['peak']:.1e} |")
     lines += ["", f"![error against cost]({stem}.png)", "", prose(f"""Markers: integrator
         (small: float32); colour: cells through the height or thickness (ny); filled: edge
         strain on right diagonals, half-filled: edge strain on alternate diagonals, hollow:
@@ -194,17 +177,16 @@ def write_md(rows, notes, path: Path, stem: str, command: str, device: str, runt
                   f"{r['dt']:.3e}: {r['failure']}" for r in rows
                   if r["load"] == load and r["failure"]]
         lines += [""] + failed + ([""] if failed else [])
-    path.write_text("\n".join(lines + by_mesh(rows) + candidates_text()))
+    lines += by_mesh(rows) + ["", "## Candidates", "", prose(CANDIDATES), "", prose(CAVEATS), ""]
+    path.write_text("\n".join(lines))
 
 
 def by_mesh(rows) -> list[str]:
     """The page's "By mesh" section: the spread of the explicit errors per problem, scheme and
     mesh, the cheapest explicit point there and the implicit ones."""
-    lines = ["## By mesh", "", prose("""Explicit relative errors at one mesh and scheme across
-        integrators, dt factors and precisions, and the cheapest explicit point there; implicit
-        points (float64) beside them."""), "",
-             "| problem | scheme | cells | explicit relative error (min–max) | cheapest explicit | "
-             "implicit: dt / SE limit → error, cost |", "|---|---|---|---|---|---|"]
+    lines = ["## By mesh", "", prose(BY_MESH), "", "| problem | scheme | cells | explicit "
+             "relative error (min–max) | cheapest explicit | implicit: dt / SE limit → error, "
+             "cost |", "|---|---|---|---|---|---|"]
     spreads = []
     for load, (scheme, diagonal) in itertools.product(P.PROBLEMS, FILL):
         for cells in sorted({r["cells"] for r in rows if r["load"] == load},
@@ -233,22 +215,36 @@ def by_mesh(rows) -> list[str]:
     return lines
 
 
-def candidates_text() -> list[str]:
-    """The page's "Candidates" section (``pareto.candidates``, ``pareto.csm3_candidates``)."""
-    return ["", "## Candidates", "", prose("""Cantilever, both strain schemes: explicit
-        (symplectic_euler, verlet, rk4) at dt = 0.9, 0.5, 0.25 × each method's predicted critical
-        step (rounded down so that 0.01 s is a whole number of steps) in float32, mixed and
-        float64 on ny = 1, 2, 4; 0.9 and 0.5 on ny = 8; on ny = 16 symplectic Euler and Verlet in
-        float32 and mixed and rk4 in mixed, at 0.9; the edge strain on alternate diagonals, ny =
-        1 … 8, symplectic Euler in float32 and mixed at 0.9. Implicit (implicit_euler,
-        implicit_midpoint; Newton, one launch at a time): float64, triangles on ny = 1 at 2, 8,
-        32 × and ny = 2 at 32 × the symplectic-Euler limit, the edge scheme on ny = 4 at 32 ×.
-        CSM3: `benchmarks/pareto.py` (edge meshes 70 × 4 … 280 × 16, triangle meshes 70 × 4,
-        140 × 8, 280 × 16; symplectic Euler and Verlet, float32 and mixed, 0.9 × the limit; rk4,
-        float64 and 0.5 × on two meshes)."""), "", prose("""Caveats: the implicit points sit on
-        coarse meshes, where the spatial error dwarfs their time error, so they show mostly their
-        cost (a Python-driven Newton loop). CSM3's error is measured against the paper, whose own
-        answer moves by more than 0.3 % with its time step (validation.md, section 6): the 0.3 %
-        column tells which runs land near the published numbers, not which are converged.
-        `--quick` uses ny = 1, 2, a ny = 8 reference and three CSM3 runs: a smoke test, not a
-        result."""), ""]
+# The page's fixed paragraphs (``prose`` puts each on one line).
+CPU = """Timings on the shared 2-core development VM are noisy (other jobs share the cores; expect
+up to 2× between runs); errors are deterministic. The same study on a GPU: `--device cuda` writes
+`pareto_<gpu>.*` (on an H100 [pareto_h100.md](pareto_h100.md), whose present version predates
+this study and awaits that run)."""
+GPU = """Each output frame is one graph launch plus a synchronisation, so the smallest meshes are
+launch-bound."""
+RELATIVE_ERROR = """Relative error: the reference cantilever's RMS probe error over its peak |u|;
+CSM3's max(|amplitude error|, |frequency error|) of u_y(A) against the paper. Cost: wall seconds
+per simulated second (cantilever), wall seconds of the run (CSM3); the named configurations were
+re-timed and the best run is given."""
+CSM3 = """CSM3: `benchmarks/validation/csm3_problem.py` and
+[validation.md](validation.md#6-turek--hrons-csm3): from release to the end of the first whole
+period, the estimator's mean, amplitude and frequency; cost = the wall time of that run
+(stepping, probe reads every 1 ms, failure checks)."""
+BY_MESH = """Explicit relative errors at one mesh and scheme across integrators, dt factors and
+precisions, and the cheapest explicit point there; implicit points (float64) beside them."""
+CANDIDATES = """Cantilever, both strain schemes: explicit (symplectic_euler, verlet, rk4) at dt =
+0.9, 0.5, 0.25 × each method's predicted critical step (rounded down so that 0.01 s is a whole
+number of steps) in float32, mixed and float64 on ny = 1, 2, 4; 0.9 and 0.5 on ny = 8; on ny = 16
+symplectic Euler and Verlet in float32 and mixed and rk4 in mixed, at 0.9; the edge strain on
+alternate diagonals, ny = 1 … 8, symplectic Euler in float32 and mixed at 0.9. Implicit
+(implicit_euler, implicit_midpoint; Newton, one launch at a time): float64, triangles on ny = 1 at
+2, 8, 32 × and ny = 2 at 32 × the symplectic-Euler limit, the edge scheme on ny = 4 at 32 ×. CSM3:
+`benchmarks/pareto.py` (edge meshes 70 × 4 … 280 × 16, triangle meshes 70 × 4, 140 × 8,
+280 × 16; symplectic Euler and Verlet, float32 and mixed, 0.9 × the limit; rk4, float64 and
+0.5 × on two meshes)."""
+CAVEATS = """Caveats: the implicit points sit on coarse meshes, where the spatial error dwarfs
+their time error, so they show mostly their cost (a Python-driven Newton loop). CSM3's error is
+measured against the paper, whose own answer moves by more than 0.3 % with its time step
+(validation.md, section 6): the 0.3 % column tells which runs land near the published numbers,
+not which are converged. `--quick` uses ny = 1, 2, a ny = 8 reference and three CSM3 runs: a
+smoke test, not a result."""
