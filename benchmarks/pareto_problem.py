@@ -1,9 +1,6 @@
-"""The reference cantilever of the speed–accuracy study (``pareto.py``): the scene, one
-candidate's timed run, its error and the Pareto front; docs/pareto.md#problems states them in full.
-
-A 10 m × 1 m StVK cantilever (plane strain) under self-weight or an end traction, 1.5 s from rest,
-probed at its bottom-right corner every ``OUTPUT`` s. Error: the RMS over the output times of
-|u_probe − u_ref| [m]; cost: wall seconds of ``Simulation.step`` per simulated second.
+"""The reference cantilever of the speed–accuracy study (``pareto.py``; docs/pareto.md#problems
+states it in full): its scene, one candidate's timed run, its error against another run [m] and
+the Pareto front.
 """
 
 import functools
@@ -21,10 +18,8 @@ OUTPUT = 0.01  # s between recorded probe values (every candidate's output times
 PROBE = (LENGTH, -0.5 * HEIGHT)
 LOADS = ("gravity", "traction")
 PROBLEMS = LOADS + ("csm3",)
-EXPLICIT = ("symplectic_euler", "verlet", "rk4")
-IMPLICIT = ("implicit_euler", "implicit_midpoint")
-SCHEMES = ("triangle", "edge")
-PRECISIONS = ("float32", "mixed", "float64")
+EXPLICIT, IMPLICIT = ("symplectic_euler", "verlet", "rk4"), ("implicit_euler", "implicit_midpoint")
+SCHEMES, PRECISIONS = ("triangle", "edge"), ("float32", "mixed", "float64")
 REFERENCE_NY, REFERENCE_FACTOR, REFERENCE_SCHEME, REFERENCE_DIAGONAL = 32, 0.25, "edge", "right"
 DIAGONAL = {"triangle": "alternate", "edge": "right"}  # each scheme's better pattern
 TARGETS = (0.01, 0.003)  # relative errors whose cheapest configuration is named
@@ -84,8 +79,7 @@ def run_case(load: str, ny: int, method: str, dt: float, every: int, precision: 
     sim = Simulation(make_scene(load, ny, method, dt, precision, every, duration, scheme,
                                 diagonal), device)
     batch = harness.synced(lambda: sim.step(every), sim.device)
-    times, u = [0.0], [(0.0, 0.0)]
-    wall, timed_steps, failure = 0.0, 0, ""
+    times, u, wall, timed_steps, failure = [0.0], [(0.0, 0.0)], 0.0, 0, ""
     try:
         for k in range(max(1, round(sim.total_steps / every))):
             start = time.perf_counter()
@@ -138,12 +132,9 @@ def pareto_front(cost, error, rtol: float = 0.0) -> np.ndarray:
     cost_j ≤ cost_i, error_j ≤ (1 + rtol) error_i and j is strictly cheaper or more accurate."""
     cost, error = np.asarray(cost, float), np.asarray(error, float)
     ok = np.isfinite(cost) & np.isfinite(error)
-    front = ok.copy()
-    for i in np.flatnonzero(ok):
-        better = ok & (cost <= cost[i]) & (error <= (1.0 + rtol) * error[i]) & \
-            ((cost < cost[i]) | (error < error[i]))
-        front[i] = not better.any()
-    return front
+    c, e = cost[:, None], error[:, None]  # [i, j]: does j dominate i?
+    better = ok & (cost <= c) & (error <= (1.0 + rtol) * e) & ((cost < c) | (error < e))
+    return ok & ~better.any(axis=1)
 
 
 def mark_front(rows: list[dict]) -> None:

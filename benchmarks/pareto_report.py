@@ -79,19 +79,16 @@ def _config(r: dict, sep: str = " | ") -> str:
 
 
 def _cost(r: dict) -> str:
-    best = r.get("best_cost", float("nan"))
-    unit = "s" if r["load"] == "csm3" else "s/s"
+    best, unit = r.get("best_cost", float("nan")), "s" if r["load"] == "csm3" else "s/s"
     if best == best:  # re-timed
         return f"{best:.3g} {unit} (best of {int(r['best_of'])}; first {r['cost']:.3g})"
     return f"{r['cost']:.3g} {unit}"
 
 
 def _error(r: dict) -> str:
-    text = f"{100 * r['relative_error']:.3g} %"
-    if r["load"] == "csm3":
-        text += (f" (amplitude {100 * r['uy_amplitude_error']:+.2f} %, frequency "
-                 f"{100 * r['frequency_error']:+.2f} %)")
-    return text
+    return f"{100 * r['relative_error']:.3g} %" + (
+        f" (amplitude {100 * r['uy_amplitude_error']:+.2f} %, frequency "
+        f"{100 * r['frequency_error']:+.2f} %)" if r["load"] == "csm3" else "")
 
 
 def target_lines(rows, device: str) -> list[str]:
@@ -99,26 +96,23 @@ def target_lines(rows, device: str) -> list[str]:
     lines = ["| problem | target | scheme | cells | integrator | precision | dt [s] | dt / limit | "
              "cost | error |", "|---|---|---|---|---|---|---|---|---|---|"]
     for load, t in itertools.product(P.PROBLEMS, P.TARGETS):
-        if r := P.cheapest(rows, load, t):
-            text = f"{_config(r)} | {_cost(r)} | {_error(r)}"
-        else:
-            ok = [x for x in rows if x["load"] == load and np.isfinite(x["relative_error"])]
-            best = min(ok, key=lambda x: x["relative_error"], default=None)
-            text = "not reached | | | | | | | best: " + (
-                f"{best['scheme']} {best['cells']} {best['diagonal']}, {_error(best)}"
-                if best else "–")
+        ok = [x for x in rows if x["load"] == load and np.isfinite(x["relative_error"])]
+        best = min(ok, key=lambda x: x["relative_error"], default=None)
+        miss = f"{best['scheme']} {best['cells']} {best['diagonal']}, {_error(best)}" if best \
+            else "–"
+        r = P.cheapest(rows, load, t)
+        text = f"{_config(r)} | {_cost(r)} | {_error(r)}" if r else \
+            f"not reached | | | | | | | best: {miss}"
         lines.append(f"| {load} | {100 * t:g} % | {text} |")
     budget = P.budget(device)
     met = [r for r in rows if r["load"] == "csm3" and abs(r["uy_amplitude_error"]) <= 0.003
            and abs(r["frequency_error"]) <= 0.005 and not r["failure"]]
-    text = (f"CSM3 target (amplitude within 0.3 %, frequency within 0.5 % of the paper, "
-            f"≤ {budget:g} s here): ")
-    if met:
-        r = min(met, key=lambda x: x["cost"])
-        verdict = "met" if r["cost"] <= budget else "reached only above the budget"
-        text += f"**{verdict}** by {_config(r, ', ')} in {_cost(r)}."
-    else:
-        text += "**not met** by any candidate."
+    r = min(met, key=lambda x: x["cost"], default=None)
+    verdict = "**not met** by any candidate." if r is None else (
+        f"**{'met' if r['cost'] <= budget else 'reached only above the budget'}** by "
+        f"{_config(r, ', ')} in {_cost(r)}.")
+    text = ("CSM3 target (amplitude within 0.3 %, frequency within 0.5 % of the paper, "
+            f"≤ {budget:g} s here): {verdict}")
     for r in P.within_budget(rows, device):
         text += (f" The most accurate run within {budget:g} s: {_config(r, ', ')}, {_cost(r)}, "
                  f"error {_error(r)}.")
