@@ -78,8 +78,8 @@ def candidate_row(load: str, c: dict, device: str, note: dict) -> dict:
 
 
 def study(device: str, quick: bool, log=print) -> tuple[list[dict], dict]:
-    """The rows of every cantilever candidate and the notes (reference checks) of each load;
-    notes[load]["ref"]: the reference run, kept for the re-timing."""
+    """The rows of every candidate of both problems and the notes (reference checks) of each
+    load; notes[load]["ref"]: the reference run, kept for the re-timing."""
     ny = 8 if quick else P.REFERENCE_NY
     notes = {"reference_ny": ny, "reference_scheme": P.REFERENCE_SCHEME,
              "reference_diagonal": P.REFERENCE_DIAGONAL}
@@ -110,6 +110,12 @@ def study(device: str, quick: bool, log=print) -> tuple[list[dict], dict]:
             log(f"  {c['scheme']:8s} {c['diagonal']:9s} {c['method']:17s} ny={c['ny']} "
                 f"{c['precision']:7s} dt={r['dt']:.3e} ({r['dt_over_limit']:.2f}× limit): "
                 f"relative error {r['relative_error']:.2e}, {r['cost']:.3e} s/s {r['failure']}")
+    csm3_problem.warm_up(device)
+    for c in csm3_candidates(quick):
+        rows.append(r := csm3_row(c, device))
+        log(f"  csm3 {c.scheme:8s} {c.cells:>7s} {c.method:17s} {c.precision:7s} "
+            f"{c.factor:.2f}: amplitude {100 * r['uy_amplitude_error']:+.2f} %, frequency "
+            f"{100 * r['frequency_error']:+.2f} %, {r['wall_s']:.2f} s {r['failure']}")
     return rows, notes
 
 
@@ -141,18 +147,6 @@ def csm3_row(c: Config, device: str) -> dict:
                 cost=r["wall_s"], relative_error=r["error"] if not r["failure"] else nan,
                 dt_over_se_limit=nan, rms_error_m=nan, newton_per_step=nan,
                 failure=r["failure"], config=c)
-
-
-def csm3_study(device: str, quick: bool = False, log=print) -> list[dict]:
-    """The rows of every CSM3 candidate."""
-    csm3_problem.warm_up(device)
-    rows = []
-    for c in csm3_candidates(quick):
-        rows.append(r := csm3_row(c, device))
-        log(f"  csm3 {c.scheme:8s} {c.cells:>7s} {c.method:17s} {c.precision:7s} "
-            f"{c.factor:.2f}: amplitude {100 * r['uy_amplitude_error']:+.2f} %, frequency "
-            f"{100 * r['frequency_error']:+.2f} %, {r['wall_s']:.2f} s {r['failure']}")
-    return rows
 
 
 def retime(rows: list[dict], notes: dict, device: str, repeats: int, log=print) -> None:
@@ -197,7 +191,6 @@ def main(argv=None):
     else:
         start = time.perf_counter()
         rows, notes = study(a.device, a.quick)
-        rows += csm3_study(a.device, a.quick)
         P.mark_front(rows)
         retime(rows, notes, a.device, a.repeats)
         for load in P.LOADS:  # the reference runs were kept for the re-timing only

@@ -182,25 +182,22 @@ def by_mesh(rows) -> list[str]:
              "relative error (min–max) | cheapest explicit | implicit: dt / SE limit → error, "
              "cost |", "|---|---|---|---|---|---|"]
     spreads = []
-    for load, (scheme, diagonal) in itertools.product(P.PROBLEMS, FILL):
-        for cells in sorted({r["cells"] for r in rows if r["load"] == load},
-                            key=lambda c: [int(v) for v in c.split("x")][::-1]):
-            sel = [r for r in rows if (r["load"], r["scheme"], r["diagonal"], r["cells"]) ==
-                   (load, scheme, diagonal, cells) and np.isfinite(r["relative_error"])]
-            ex = [r for r in sel if r["method"] in P.EXPLICIT]
-            if not ex:
-                continue
-            errs = [r["relative_error"] for r in ex]
-            spreads.append((max(errs) - min(errs)) / min(errs))
-            best = min(ex, key=lambda r: r["cost"])
-            imp = "; ".join(f"{r['method'].replace('implicit_', '')} {r['dt_over_se_limit']:.1f}"
-                            f" → {r['relative_error']:.2e}, {r['cost']:.2g}"
-                            for r in sorted(sel, key=lambda r: (r["method"], r["dt"]))
-                            if r["method"] in P.IMPLICIT)
-            lines.append(f"| {load} | {scheme} | {cells} {diagonal} | {min(errs):.3e} – "
-                         f"{max(errs):.3e} | {best['method']} {best['precision']} "
-                         f"{best['dt_over_limit']:.2f}× limit: {best['cost']:.2e} | "
-                         f"{imp or '–'} |")
+    meshes = sorted({r["cells"] for r in rows}, key=lambda c: [int(v) for v in c.split("x")][::-1])
+    for load, (scheme, diagonal), cells in itertools.product(P.PROBLEMS, FILL, meshes):
+        sel = [r for r in rows if (r["load"], r["scheme"], r["diagonal"], r["cells"]) ==
+               (load, scheme, diagonal, cells) and np.isfinite(r["relative_error"])]
+        if not (ex := [r for r in sel if r["method"] in P.EXPLICIT]):
+            continue
+        errs = [r["relative_error"] for r in ex]
+        spreads.append((max(errs) - min(errs)) / min(errs))
+        best = min(ex, key=lambda r: r["cost"])
+        imp = "; ".join(f"{r['method'].replace('implicit_', '')} {r['dt_over_se_limit']:.1f} → "
+                        f"{r['relative_error']:.2e}, {r['cost']:.2g}"
+                        for r in sorted(sel, key=lambda r: (r["method"], r["dt"]))
+                        if r["method"] in P.IMPLICIT)
+        lines.append(f"| {load} | {scheme} | {cells} {diagonal} | {min(errs):.3e} – "
+                     f"{max(errs):.3e} | {best['method']} {best['precision']} "
+                     f"{best['dt_over_limit']:.2f}× limit: {best['cost']:.2e} | {imp or '–'} |")
     if spreads:
         lines += ["", prose(f"""At each mesh and scheme the explicit errors agree to within
             {max(spreads):.1e} (relative): at steps bounded by stability the time-stepping error
@@ -212,8 +209,8 @@ def by_mesh(rows) -> list[str]:
 # The page's fixed paragraphs (``prose`` puts each on one line).
 CPU = """Timings on the shared 2-core development VM are noisy (other jobs share the cores; expect
 up to 2× between runs); errors are deterministic. The same study on a GPU: `--device cuda` writes
-`pareto_<gpu>.*` (on an H100 [pareto_h100.md](pareto_h100.md), whose present version predates
-this study and awaits that run)."""
+`pareto_<gpu>.*` (on an H100 [pareto_h100.md](pareto_h100.md), whose present version predates this
+study and awaits that run)."""
 GPU = """Each output frame is one graph launch plus a synchronisation, so the smallest meshes are
 launch-bound."""
 RELATIVE_ERROR = """Relative error: the reference cantilever's RMS probe error over its peak |u|;
@@ -222,8 +219,8 @@ per simulated second (cantilever), wall seconds of the run (CSM3); the named con
 re-timed and the best run is given."""
 CSM3 = """CSM3: `benchmarks/validation/csm3_problem.py` and
 [validation.md](validation.md#6-turek--hrons-csm3): from release to the end of the first whole
-period, the estimator's mean, amplitude and frequency; cost = the wall time of that run
-(stepping, probe reads every 1 ms, failure checks)."""
+period, the estimator's mean, amplitude and frequency; cost = the wall time of that run (stepping,
+probe reads every 1 ms, failure checks)."""
 BY_MESH = """Explicit relative errors at one mesh and scheme across integrators, dt factors and
 precisions, and the cheapest explicit point there; implicit points (float64) beside them."""
 CANDIDATES = """Cantilever, both strain schemes: explicit (symplectic_euler, verlet, rk4) at dt =
@@ -233,12 +230,12 @@ symplectic Euler and Verlet in float32 and mixed and rk4 in mixed, at 0.9; the e
 alternate diagonals, ny = 1 … 8, symplectic Euler in float32 and mixed at 0.9. Implicit
 (implicit_euler, implicit_midpoint; Newton, one launch at a time): float64, triangles on ny = 1 at
 2, 8, 32 × and ny = 2 at 32 × the symplectic-Euler limit, the edge scheme on ny = 4 at 32 ×. CSM3:
-`benchmarks/pareto.py` (edge meshes 70 × 4 … 280 × 16, triangle meshes 70 × 4, 140 × 8,
-280 × 16; symplectic Euler and Verlet, float32 and mixed, 0.9 × the limit; rk4, float64 and
-0.5 × on two meshes)."""
+`benchmarks/pareto.py` (edge meshes 70 × 4 … 280 × 16, triangle meshes 70 × 4, 140 × 8, 280 × 16;
+symplectic Euler and Verlet, float32 and mixed, 0.9 × the limit; rk4, float64 and 0.5 × on two
+meshes)."""
 CAVEATS = """Caveats: the implicit points sit on coarse meshes, where the spatial error dwarfs
 their time error, so they show mostly their cost (a Python-driven Newton loop). CSM3's error is
 measured against the paper, whose own answer moves by more than 0.3 % with its time step
-(validation.md, section 6): the 0.3 % column tells which runs land near the published numbers,
-not which are converged. `--quick` uses ny = 1, 2, a ny = 8 reference and three CSM3 runs: a
-smoke test, not a result."""
+(validation.md, section 6): the 0.3 % column tells which runs land near the published numbers, not
+which are converged. `--quick` uses ny = 1, 2, a ny = 8 reference and three CSM3 runs: a smoke
+test, not a result."""
