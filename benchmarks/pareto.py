@@ -1,11 +1,9 @@
-"""Speed–accuracy chart (docs/pareto.md): error against wall time for every strain scheme, mesh,
-integrator, precision and dt, on a reference cantilever (``pareto_problem.py``) and on Turek &
-Hron's CSM3: one run of ``validation/csm3_problem.run`` from release to the end of the first whole
-period of u_y(A); error = max(|amplitude error|, |frequency error|) against the paper, cost = the
-run's wall time [s] (targets: ``pareto_problem.BUDGET``). The cheapest configuration reaching 1 %
-and 0.3 % on each problem is re-timed (best of ``--repeats``). Writes OUT/STEM.csv, STEM.json
-(reference checks), STEM.png and STEM.md, STEM = ``pareto`` on the CPU, ``pareto_<gpu>`` on a GPU
-(``pareto_h100`` on an H100); --replot redraws the PNG and the page from the CSV and JSON.
+"""Speed–accuracy chart (docs/pareto.md): error against wall time of every strain scheme, mesh,
+integrator, precision and dt on a reference cantilever (``pareto_problem.py``) and on Turek & Hron's
+CSM3 (``validation/csm3_problem.run`` to the end of the first whole period; error against the
+paper, cost = the run's wall time [s]). The cheapest configuration reaching 1 % and 0.3 % on each
+problem is re-timed (best of ``--repeats``). Writes OUT/STEM.csv, .json (reference checks), .png
+and .md, STEM = ``pareto`` on the CPU, ``pareto_<gpu>`` on a GPU; --replot redraws the last two.
 """
 
 import math

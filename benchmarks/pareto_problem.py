@@ -1,6 +1,7 @@
 """The reference cantilever of the speed–accuracy study (``pareto.py``; docs/pareto.md#problems
-states it in full): its scene, one candidate's timed run, its error against another run [m] and
-the Pareto front.
+states it in full): its scene, one candidate's timed run (cost: wall seconds of ``Simulation.step``
+per simulated second, the first frame not timed), its error against another run [m] and the Pareto
+front.
 """
 
 import functools
