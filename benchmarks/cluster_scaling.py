@@ -6,30 +6,31 @@ Young's moduli spread over 1e5..2e5 Pa. Local Dask clusters come from
 ``warp_fvm.sim.cluster.connect``: each worker is one process with one device (a CPU core, or one
 GPU with ``--device cuda``).
 
+0. per variant: the client's expansion time and pickled size, and the bytes of its folder.
 1. round trip: a no-op task submitted and gathered one at a time on 1 worker (median of 100):
    Dask's own cost per task; and 1000 no-op tasks submitted at once: the scheduler's rate.
-2. cost per task, seen from the client (best of --repeats), one task at a time on 1 worker:
-   c0, the fixed cost of a task (round trip, stacking and capturing the model, opening
-   files), is the time of a task of one variant of one step; then t(b) for a batch of b
-   variants for each b of --batch-sizes, and c1 = (t(b) - c0) / b at the largest b. c0 stays
-   under 5 % of a task when c1 b >= 19 c0. Done with a frame every 10 and every 50 steps: the
-   difference gives the host cost of one output frame of one variant.
+2. cost per task, seen from the client, one task at a time on 1 worker: c0, the fixed cost of a
+   task (round trip, stacking and capturing the model, opening files), is the time of a task of
+   one variant of one step; then t(b) for a batch of b variants for each b of --batch-sizes, and
+   c1 = (t(b) - c0) / b at the largest b. c0 stays under 5 % of a task when c1 b >= 19 c0. Done
+   with a frame every 10 and every 50 steps: the difference gives the host cost of one output
+   frame of one variant.
 3. scaling: the sweep of --variants in batches of --batch on W workers for each W of --workers
-   (clusters started and warmed up first, not timed; the configurations take turns, best of
-   --repeats), variants/s and speed-up over the first W; and the same batches one after
-   another in this process without Dask (``farm.run_local``). The client and the scheduler
-   share the machine with the workers.
-
-0. per variant: the client's expansion time and pickled size, and the bytes of its folder.
+   (clusters started and warmed up first, not timed; the configurations take turns), variants/s
+   and speed-up over the first W; and the same batches one after another in this process
+   without Dask (``farm.run_local``). The client and the scheduler share the machine with the
+   workers.
 4. where the host time of a batch goes (cProfile, one batch of 16 in this process).
 
-Best of --repeats: the machine may be shared, and the fastest repeat is the one least disturbed.
-Prints the tables and writes one CSV (columns: part, device, workers, batch, variants, seconds,
-variants_per_second, triangle_steps_per_second, note).
+Times are the best of --repeats: the machine may be shared, and the fastest repeat is the one
+least disturbed. Prints the tables and writes one CSV (columns: part, device, workers, batch,
+variants, seconds, variants_per_second, triangle_steps_per_second, note).
 """
 
+import cProfile
 import logging
 import os
+import pstats
 import shutil
 import statistics
 import tempfile
@@ -41,42 +42,46 @@ import numpy as np
 
 import harness
 from warp_fvm.sim.cluster import batch_task, connect, run_on_cluster
-from warp_fvm.sim.farm import SweepPlan, auto_batch_size, run_local
+from warp_fvm.sim.farm import SweepPlan, auto_batch_size, run_batch, run_local
+
+OPTIONS = {"--workers": "1,2", "--variants": 64, "--cells": "50x12", "--duration": 0.5,
+           "--batch-sizes": "1,2,4,8,16", "--batch": 8, "--repeats": 5}
+PROFILED = {"Frame.row (dataclasses.asdict)": ("diagnostics.py", "row"),  # (file, function)
+            "Simulation.check": ("simulation.py", "check"),
+            "Simulation.step": ("simulation.py", "step"),
+            "Simulation.frames": ("simulation.py", "frames")}
 
 
-def plan(out, n, cells, duration, batch=None, every=10):
-    nx, ny = cells.split("x")
+def plan(a, out, n, duration=None, batch=None, every=10):
+    """The sweep of ``n`` variants of --cells cells for ``duration`` [s] (default --duration)."""
+    nx, ny = a.cells.split("x")
     young = ",".join(f"{e:.6g}" for e in np.linspace(1e5, 2e5, n))
     return SweepPlan.create("cantilever_traction", [
         f"mesh.cells=[{nx},{ny}]", 'precision="float32"', "time.dt=5e-4",
-        f"time.duration={duration}", f"time.output_every={every}", f"material.young=[{young}]"],
-        out, usd=False, batch_size=batch)
+        f"time.duration={duration or a.duration}", f"time.output_every={every}",
+        f"material.young=[{young}]"], out, usd=False, batch_size=batch)
 
 
 def noop():
     return None
 
 
-def round_trip(farm, count=100):
-    """Median wall time [s] of a no-op task submitted and gathered alone."""
-    return harness.time_batch(lambda: farm.client.submit(noop, pure=False).result(), count)
+def dask_costs(farm, count=1000):
+    """The median wall time [s] of 100 no-op tasks, each submitted and gathered alone, and no-op
+    tasks per second when ``count`` are submitted at once (the scheduler's rate here)."""
+    def submit():
+        return farm.client.submit(noop, pure=False)
 
-
-def throughput(farm, count=1000):
-    """No-op tasks per second, all submitted at once (the scheduler's rate here)."""
-    farm.client.gather([farm.client.submit(noop, pure=False) for _ in range(50)])
+    round_trip = harness.time_batch(lambda: submit().result(), 100)
+    farm.client.gather([submit() for _ in range(50)])
     t0 = time.perf_counter()
-    farm.client.gather([farm.client.submit(noop, pure=False) for _ in range(count)])
-    return count / (time.perf_counter() - t0)
+    farm.client.gather([submit() for _ in range(count)])
+    return round_trip, count / (time.perf_counter() - t0)
 
 
 def host_profile(p, b, device):
-    """Shares of one batch's time in this process (cProfile): Frame.row, the checks, stepping."""
-    import cProfile
-    import pstats
-
-    from warp_fvm.sim.farm import run_batch
-
+    """Wall time [s] of one batch of ``b`` in this process under cProfile and the cumulative
+    shares of it of the functions of ``PROFILED``."""
     batch = [(i, *p.variants[i]) for i in range(b)]
     run_batch(batch, p.out_dir / "warm", device, False)
     prof = cProfile.Profile()
@@ -85,72 +90,61 @@ def host_profile(p, b, device):
     prof.disable()
     stats = pstats.Stats(prof).stats
     total = max(ct for (_, _, name), (_, _, _, ct, _) in stats.items() if name == "run_batch")
-
-    def share(fn, name):
-        return sum(ct for (f, _, n), (_, _, _, ct, _) in stats.items()
-                   if n == name and f.endswith(fn)) / total
-
-    return total, {"Frame.row (dataclasses.asdict)": share("diagnostics.py", "row"),
-                   "Simulation.check": share("simulation.py", "check"),
-                   "Simulation.step": share("simulation.py", "step"),
-                   "Simulation.frames": share("simulation.py", "frames")}
+    return total, {label: sum(ct for (f, _, n), (_, _, _, ct, _) in stats.items()
+                              if n == name and f.endswith(fn)) / total
+                   for label, (fn, name) in PROFILED.items()}
 
 
 def task_time(farm, p, b, device, repeats, tmp):
-    times, inside = [], []
-    for r in range(repeats + 1):  # the first one warms the worker up
+    """The best of ``repeats`` client wall times [s] of a batch_task of the first ``b`` variants
+    of ``p`` (after one that warms the worker up), and its own ``seconds`` in that one."""
+    payload = [(i, *p.variants[i]) for i in range(b)]
+    runs = []
+    for r in range(repeats + 1):
         out = tmp / f"b{b}_{r}"
-        payload = [(i, *p.variants[i]) for i in range(b)]
         t0 = time.perf_counter()
         got = farm.client.submit(batch_task, payload, str(out), device, False,
                                  pure=False).result()
         if r:
-            times.append(time.perf_counter() - t0)
-            inside.append(got["seconds"])
+            runs.append((time.perf_counter() - t0, got["seconds"]))
         assert "error" not in got and len(got["rows"]) == b, got.get("error")
         assert all(r["status"] == "done" for r in got["rows"]), got["rows"][0]["reason"]
         shutil.rmtree(out)
-    return min(times), inside[times.index(min(times))]
+    return min(runs)
 
 
 def folder_bytes(path):
     return sum(f.stat().st_size for f in Path(path).rglob("*") if f.is_file())
 
 
-def print_client_costs(a, tmp, work):
+def print_client_costs(a, tmp, device):
     """0. what one variant costs the client and the disk: expansion (parse, mesh, checks),
     its pickled (index, scene, overrides) in a task, and its folder (series only; with USD)."""
     t0 = time.perf_counter()
-    p = plan(tmp / "costs", a.variants, a.cells, a.duration, a.variants)
+    p = plan(a, tmp / "costs", a.variants, batch=a.variants)
     expand = (time.perf_counter() - t0) / a.variants
     pickled = len(cloudpickle.dumps([(i, *v) for i, v in enumerate(p.variants)])) / a.variants
-    run_local(p, "cpu" if not a.device.startswith("cuda") else "cuda:0")
+    run_local(p, device)
     series_only = folder_bytes(p.folder(0))
-    p.usd, p.out_dir = True, tmp / "costs_usd"
-    p.variants = p.variants[:1]
-    run_local(p, "cpu" if not a.device.startswith("cuda") else "cuda:0")
-    with_usd = folder_bytes(p.folder(0))
+    p.usd, p.out_dir, p.variants = True, tmp / "costs_usd", p.variants[:1]
+    run_local(p, device)
     print(f"\n0. per variant, on the client: expansion {expand * 1e3:.2f} ms, "
           f"{pickled / 1e3:.1f} kB pickled in its task; on disk: {series_only / 1e3:.1f} kB "
-          f"(series.csv, run.json, result.json), {with_usd / 1e3:.1f} kB with its USD stage")
+          f"(series.csv, run.json, result.json), {folder_bytes(p.folder(0)) / 1e3:.1f} kB with "
+          f"its USD stage")
 
 
 def main():
     ap = harness.parser(__doc__, csv_file="cluster_scaling")
-    ap.add_argument("--workers", default="1,2")
-    ap.add_argument("--variants", type=int, default=64)
-    ap.add_argument("--cells", default="50x12")
-    ap.add_argument("--duration", type=float, default=0.5)
-    ap.add_argument("--batch-sizes", default="1,2,4,8,16")
-    ap.add_argument("--batch", type=int, default=8)
-    ap.add_argument("--repeats", type=int, default=5)
+    for flag, default in OPTIONS.items():
+        ap.add_argument(flag, type=type(default), default=default)
     a = ap.parse_args()
     logging.getLogger("distributed").setLevel(logging.ERROR)
     cuda = a.device.startswith("cuda")
     kind = "cuda" if cuda else "cpu"
     dev = harness.init_device("cuda:0" if cuda else "cpu")
     tmp = Path(tempfile.mkdtemp(prefix="cluster_scaling_"))
-    p = plan(tmp / "plan", a.variants, a.cells, a.duration)
+    p = plan(a, tmp / "plan", a.variants)
     scene = p.variants[0][0]
     work = scene.mesh.triangle_count * scene.time.steps  # triangle-steps of one variant
     print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
@@ -158,30 +152,29 @@ def main():
           f"{a.variants} variants of {a.cells} cells ({scene.mesh.triangle_count} triangles), "
           f"{scene.time.steps} steps: {work:.3g} triangle-steps each, series.csv only")
     rows = []
-    print_client_costs(a, tmp, work)
+    print_client_costs(a, tmp, str(dev))
 
     def row(part, workers, batch, n, seconds, note=""):
         rows.append(dict(part=part, device=f"{kind}:{dev.name}", workers=workers, batch=batch,
                          variants=n, seconds=seconds, variants_per_second=n / seconds,
                          triangle_steps_per_second=n * work / seconds, note=note))
 
+    sizes = [int(s) for s in a.batch_sizes.split(",")]
+    big, per = max(sizes), {}  # per[frames, b]: (t(b) - c0) / b [s]
     with connect(workers=1, cuda=cuda) as farm:
-        rt = round_trip(farm)
+        rt, rate = dask_costs(farm)
         row("round_trip", 1, 0, 1, rt, "no-op task, one at a time")
-        rate = throughput(farm)
         row("throughput", 1, 0, 1000, 1000 / rate, "1000 no-op tasks submitted at once")
         print(f"\n1. round trip of a no-op task (1 worker): {rt * 1e3:.2f} ms; 1000 submitted "
               f"at once: {rate:.0f} tasks/s")
-        c0, _ = task_time(farm, plan(tmp / "one_step", 1, a.cells, 5e-4, every=1), 1, kind,
+        c0, _ = task_time(farm, plan(a, tmp / "one_step", 1, 5e-4, every=1), 1, kind,
                           a.repeats, tmp)
         row("fixed", 1, 1, 1, c0, "a task of one variant, one step")
         print(f"\n2. fixed cost of a task: one variant of one step: c0 = {c0 * 1e3:.1f} ms "
               f"(round trip, stacking, graph capture, files)")
-        sizes = [int(s) for s in a.batch_sizes.split(",")]
-        per = {}
         for every in (10, 50):  # a frame every 10 steps, every 50
             frames = scene.time.steps // every + 1
-            q = plan(tmp / f"plan{every}", max(sizes), a.cells, a.duration, every=every)
+            q = plan(a, tmp / f"plan{every}", big, every=every)
             print(f"\n   one batch_task at a time on 1 worker, {frames} frames a variant "
                   f"(best of {a.repeats})")
             print(f"{'b':>8} {'client s':>10} {'in task s':>10} {'(t - c0)/b':>11}")
@@ -190,9 +183,9 @@ def main():
                 per[frames, b] = (seconds - c0) / b
                 row("task", 1, b, b, seconds, f"{frames} frames; in task {inside:.6g} s")
                 print(f"{b:>8} {seconds:>10.4f} {inside:>10.4f} {per[frames, b]:>11.4f}")
-    frames_10, frames_50, big = scene.time.steps // 10 + 1, scene.time.steps // 50 + 1, max(sizes)
+    frames_10, frames_50 = scene.time.steps // 10 + 1, scene.time.steps // 50 + 1
     c1 = per[frames_10, big]
-    per_frame = (per[frames_10, big] - per[frames_50, big]) / (frames_10 - frames_50)
+    per_frame = (c1 - per[frames_50, big]) / (frames_10 - frames_50)
     stepping = c1 - frames_10 * per_frame
     bmin = 19 * c0 / c1
     print(f"\n   c1 = {c1 * 1e3:.2f} ms per variant at b = {big} with {frames_10} frames, of "
@@ -206,22 +199,19 @@ def main():
         f"min_task={19 * c0:.4g} s")
 
     print(f"\n3. {a.variants} variants in batches of {a.batch} (best of {a.repeats}; the "
-          f"auto batch size of this sweep would be "
-          f"{auto_batch_size(plan(tmp / 'auto', a.variants, a.cells, a.duration), 1, cuda)} "
-          f"on one slot)")
+          f"auto batch size of this sweep would be {auto_batch_size(p, 1, cuda)} on one slot)")
     print(f"{'workers':>8} {'seconds':>8} {'variants/s':>11} {'tri-steps/s':>12} {'speed-up':>9}")
-
     counts = [int(s) for s in a.workers.split(",")]
     farms = {w: connect(workers=w, cuda=cuda) for w in counts}  # all started, idle until used
     runs = {0: lambda p: run_local(p, dev)}
     for w, farm in farms.items():
-        run_on_cluster(plan(tmp / f"warm{w}", 2 * w, a.cells, 0.01, 1), farm, kind)
+        run_on_cluster(plan(a, tmp / f"warm{w}", 2 * w, 0.01, 1), farm, kind)
         runs[w] = lambda p, farm=farm: run_on_cluster(p, farm, kind)
     times = {w: [] for w in runs}
     for r in range(a.repeats):  # the configurations take turns: each sees the same load
         for w, run in runs.items():
             t0 = time.perf_counter()
-            result = run(plan(tmp / f"run{w}_{r}", a.variants, a.cells, a.duration, a.batch))
+            result = run(plan(a, tmp / f"run{w}_{r}", a.variants, batch=a.batch))
             times[w].append(time.perf_counter() - t0)
             assert result.count("done") == a.variants, [f["reason"] for f in result.failures]
             shutil.rmtree(tmp / f"run{w}_{r}")
@@ -235,7 +225,7 @@ def main():
         print(f"{w or 'no Dask':>8} {seconds:>8.3f} {a.variants / seconds:>11.3g} "
               f"{a.variants * work / seconds:>12.3g} "
               f"{'' if w == 0 else f'{base / seconds:>8.2f}x'}")
-    total, shares = host_profile(plan(tmp / "profile", 16, a.cells, a.duration), 16, dev)
+    total, shares = host_profile(plan(a, tmp / "profile", 16), 16, dev)
     print(f"\n4. one batch of 16 in this process under cProfile: {total:.3f} s; cumulative "
           f"shares (a call includes what it calls): "
           + ", ".join(f"{k} {v:.0%}" for k, v in shares.items()))

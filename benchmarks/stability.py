@@ -16,15 +16,13 @@ crush_force.png (``--only`` picks the parts).
 """
 
 import time
-from pathlib import Path
 
 import numpy as np
 
 import harness
 import warp as wp
 
-from warp_fvm import Simulation, SimulationFailure, load_scene, parse_scene
-from warp_fvm import quiet as quiet_warp
+from warp_fvm import Simulation, SimulationFailure, load_scene, parse_scene, quiet
 from warp_fvm.core.materials import lame, material_class
 from warp_fvm.core.stability import critical_dt
 from warp_fvm.io.scene_build import scene_omega_max
@@ -36,9 +34,11 @@ LIMITS = harness.Table(("method", 17, ""), ("nu", 5, ""), ("cells", 8, ""), ("h 
 IMPLICIT = harness.Table(("method", 17, ""), ("dt/limit", 8, ""), ("bounded", 8, ""),
                          ("rms err [m]", 12, ".4e"), ("Newton/step", 11, ".2f"),
                          ("wall [s]", 8, ".2f"))
+STRETCH = 1 / np.sqrt(3)  # the stretch a of StVK's largest compressive P₁₁ [-]
 
 
 def scene(cells, poisson, method="symplectic_euler", dt=1e-3, steps=1000, every=100, **extra):
+    """The beam of ``limits`` on ``cells`` [nx, ny]: ``steps`` steps of ``dt`` [s]."""
     return parse_scene(dict({
         "name": "stability", "precision": "float64",
         "mesh": {"length": 3.0, "height": 1.5, "origin": [0.0, -0.75], "cells": cells},
@@ -47,89 +47,86 @@ def scene(cells, poisson, method="symplectic_euler", dt=1e-3, steps=1000, every=
         "integrator": {"method": method}, "fixed": [{"side": "left"}]}, **extra))
 
 
-def stays_bounded(sc, seed=0) -> bool:
-    sim = Simulation(sc, "cpu")
-    rng = np.random.default_rng(seed)
-    v = 1e-3 * rng.standard_normal((sim.model.vertex_count, 2))
-    v[sim.model.fixed_mask] = 0.0
-    sim.state.v.assign(v.astype(sim.model.precision.state_np))
-    try:
-        while sim.step_count < sim.total_steps:
-            sim.step(sc.time.output_every)
-            sim.check(sim.diagnostics())
-    except SimulationFailure:
-        return False
-    return True
+def frames(sim, every: int):
+    """Step ``sim`` to its end ``every`` steps at a time, yielding each Frame (unchecked)."""
+    while sim.step_count < sim.total_steps:
+        sim.step(every)
+        yield sim.diagnostics()
 
 
-def bisect(cells, poisson, method, predicted, steps):
+def largest_stable_dt(cells, poisson, method, predicted, steps, seed=0) -> float:
+    """The largest dt [s] (to 1 %, bisected in [0.2, 3] × ``predicted``) at which ``steps`` steps
+    from random vertex velocities (1e-3 m/s) pass the failure checks; NaN if 0.2 × fails."""
+    def stable(dt):
+        sim = Simulation(sc := scene(cells, poisson, method, dt, steps), "cpu")
+        v = 1e-3 * np.random.default_rng(seed).standard_normal((sim.model.vertex_count, 2))
+        v[sim.model.fixed_mask] = 0.0
+        sim.state.v.assign(v.astype(sim.model.precision.state_np))
+        try:
+            for frame in frames(sim, sc.time.output_every):
+                sim.check(frame)
+        except SimulationFailure:
+            return False
+        return True
+
     lo, hi = 0.2 * predicted, 3.0 * predicted  # log-midpoint 0.77 p: not the prediction itself
-    if not stays_bounded(scene(cells, poisson, method, lo, steps)):
+    if not stable(lo):
         return float("nan")
     while hi / lo > 1.01:
         mid = np.sqrt(lo * hi)
-        if stays_bounded(scene(cells, poisson, method, mid, steps)):
-            lo = mid
-        else:
-            hi = mid
+        lo, hi = (mid, hi) if stable(mid) else (lo, mid)
     return lo
 
 
 def implicit_rows(poisson=0.3, cells=(14, 4), duration=2.0):
-    """Implicit methods far past the explicit limit: boundedness and accuracy cost."""
-    base = scene(list(cells), poisson)
-    dt_c = critical_dt(scene_omega_max(base))
+    """Implicit methods far past the explicit limit dt_c: boundedness, the rms probe error [m]
+    against Verlet at 0.1 dt_c (the probe every 10 steps), Newton iterations per step."""
+    cells = list(cells)
+    dt_c = critical_dt(scene_omega_max(scene(cells, poisson)))
     load = {"traction": [{"side": "right", "value": [0.0, -500.0]}]}
-    ref = scene(list(cells), poisson, "verlet", 0.1 * dt_c, int(round(duration / (0.1 * dt_c))),
-                1, **load)
-    sim = Simulation(ref, "cpu")
+    ref = Simulation(scene(cells, poisson, "verlet", 0.1 * dt_c, round(duration / (0.1 * dt_c)),
+                           1, **load), "cpu")
     t_ref, u_ref = [0.0], [0.0]
-    while sim.step_count < sim.total_steps:
-        sim.step(1)
-        t_ref.append(sim.time)
-        u_ref.append(sim.diagnostics().probe_uy if sim.step_count % 10 == 0 else np.nan)
-    t_ref, u_ref = np.array(t_ref), np.array(u_ref)
-    keep = np.isfinite(u_ref)
-    t_ref, u_ref = t_ref[keep], u_ref[keep]
+    while ref.step_count < ref.total_steps:
+        ref.step(1)
+        if ref.step_count % 10 == 0:
+            t_ref.append(ref.time)
+            u_ref.append(ref.diagnostics().probe_uy)
     rows = []
     for method in ("implicit_euler", "implicit_midpoint"):
         for factor in (1, 10, 50, 100):
             dt = factor * dt_c
-            steps = max(1, int(round(duration / dt)))
-            sc = scene(list(cells), poisson, method, dt, steps, 1, **load)
-            sim = Simulation(sc, "cpu")
-            start, ok, t, u = time.perf_counter(), True, [0.0], [0.0]
+            sc = scene(cells, poisson, method, dt, max(1, round(duration / dt)), 1, **load)
+            sim, start = Simulation(sc, "cpu"), time.perf_counter()
+            failure, t, u = None, [0.0], [0.0]
             try:
-                while sim.step_count < sim.total_steps:
-                    sim.step(1)
-                    frame = sim.diagnostics()
+                for frame in frames(sim, 1):
                     sim.check(frame)
                     t.append(frame.time)
                     u.append(frame.probe_uy)
             except SimulationFailure as exc:
-                ok, reason = False, str(exc)
+                failure = str(exc)
             err = np.sqrt(np.mean((np.array(u) - np.interp(t, t_ref, u_ref)) ** 2))
-            rows.append(dict(method=method, dt_over_explicit_limit=factor, dt=dt, bounded=ok,
-                             rms_probe_error=err, peak_reference=np.abs(u_ref).max(),
-                             newton_per_step=sim.solver.stats.newton / max(
-                                 sim.solver.stats.steps, 1),
-                             wall_s=time.perf_counter() - start,
-                             failure="" if ok else reason[:80]))
+            stats = sim.solver.stats
+            rows.append(dict(method=method, dt_over_explicit_limit=factor, dt=dt,
+                             bounded=failure is None, rms_probe_error=err,
+                             peak_reference=np.abs(u_ref).max(),
+                             newton_per_step=stats.newton / max(stats.steps, 1),
+                             wall_s=time.perf_counter() - start, failure=(failure or "")[:80]))
     return rows
 
 
-def plot(rows, out: Path):
+def plot(rows, out):
+    """out/stability.png: measured and predicted limits against h, one panel per ν."""
     fig, axes = harness.figure(1, 2, figsize=(10, 4), sharey=True)
-    colors = dict(zip(EXPLICIT, ("C0", "C1", "C2")))
     for ax, nu in zip(axes, (0.3, 0.45)):
-        for m in EXPLICIT:
+        for m, color in zip(EXPLICIT, ("C0", "C1", "C2")):
             sel = [r for r in rows if r["method"] == m and r["poisson"] == nu]
             h = [r["h"] for r in sel]
-            ax.loglog(h, [r["measured_dt"] for r in sel], "o", color=colors[m], label=f"{m} measured")
-            ax.loglog(h, [r["predicted_dt"] for r in sel], "-", color=colors[m], alpha=0.6,
+            ax.loglog(h, [r["measured_dt"] for r in sel], "o", color=color, label=f"{m} measured")
+            ax.loglog(h, [r["predicted_dt"] for r in sel], "-", color=color, alpha=0.6,
                       label=f"{m} predicted")
-        ax.set_title(f"Poisson's ratio {nu}")
-        ax.set_xlabel("cell width h [m]")
+        ax.set(title=f"Poisson's ratio {nu}", xlabel="cell width h [m]")
         ax.grid(True, which="both", alpha=0.3)
     axes[0].set_ylabel("largest stable dt [s]")
     axes[0].legend(fontsize=7)
@@ -163,9 +160,7 @@ def crush_history(model: str):
     free = ~sim.model.fixed_mask
     t, force, failed = [0.0], [0.0], None
     try:
-        while sim.step_count < sim.total_steps:
-            sim.step(sim.scene.time.output_every)
-            frame = sim.diagnostics()
+        for frame in frames(sim, sim.scene.time.output_every):
             t.append(frame.time)
             force.append(np.linalg.norm(sim.elastic_forces()[free], axis=1).mean())
             sim.check(frame)
@@ -174,24 +169,22 @@ def crush_history(model: str):
     return np.array(t), np.array(force), failed
 
 
-def stvk_figures(out: Path) -> None:
-    """docs/stress_response.png and docs/crush_force.png (module docstring)."""
+def stvk_figures(out) -> None:
+    """out/stress_response.png and out/crush_force.png (module docstring)."""
     lam, mu = lame(1e5, 0.3)
     s = np.linspace(-1.5, 1.5, 301)
     fig, ax = harness.figure(figsize=(6, 4))
     for model, style in (("stvk", "-"), ("neo_hookean", "--")):
         ax.plot(s, p11(model, s, lam, mu) / 1e3, style, label=model)
     ax.axhline(0, color="k", lw=0.5)
-    ax.axvline(1 / np.sqrt(3), color="gray", ls=":", lw=1)
-    ax.text(1 / np.sqrt(3), ax.get_ylim()[0] * 0.9, " a = 1/√3", color="gray")
-    ax.set_xlabel("stretch a  (F = diag(a, 1))")
-    ax.set_ylabel("P₁₁ [kPa]")
-    ax.set_title("1D stress response, E = 1e5 Pa, ν = 0.3")
+    ax.axvline(STRETCH, color="gray", ls=":", lw=1)
+    ax.text(STRETCH, ax.get_ylim()[0] * 0.9, " a = 1/√3", color="gray")
+    ax.set(xlabel="stretch a  (F = diag(a, 1))", ylabel="P₁₁ [kPa]",
+           title="1D stress response, E = 1e5 Pa, ν = 0.3")
     ax.legend()
     harness.save(fig, out / "stress_response.png")
-    worst = -p11("stvk", np.array([1 / np.sqrt(3)]), lam, mu)[0]
+    worst = -p11("stvk", np.array([STRETCH]), lam, mu)[0]
     print(f"StVK largest compressive resistance: {worst:.4g} Pa at a = 1/sqrt(3)")
-
     fig, ax = harness.figure(figsize=(6, 4))
     for model in ("stvk", "neo_hookean"):
         t, f, failed = crush_history(model)
@@ -199,9 +192,8 @@ def stvk_figures(out: Path) -> None:
         ax.plot(t, f, label=f"{model} ({end})")
         print(f"crush, {model}: {end}; peak mean |f| {f.max():.4g} N at "
               f"t = {t[np.argmax(f)]:.3g} s")
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("mean |elastic force| per vertex [N]")
-    ax.set_title("crush: compressive end traction 15 kPa")
+    ax.set(xlabel="t [s]", ylabel="mean |elastic force| per vertex [N]",
+           title="crush: compressive end traction 15 kPa")
     ax.legend()
     harness.save(fig, out / "crush_force.png")
 
@@ -212,7 +204,7 @@ def main():
     p.add_argument("--steps", type=int, default=3000)
     p.add_argument("--only", default="limits,implicit,stvk", help="comma-separated parts")
     a = p.parse_args()
-    quiet_warp()
+    quiet()
     parts = a.only.split(",")
     if "limits" in parts:
         rows = []
@@ -222,12 +214,12 @@ def main():
                 omega = scene_omega_max(scene(cells, nu))
                 for m in EXPLICIT:
                     pred = critical_dt(omega, m)
-                    meas = bisect(cells, nu, m, pred, a.steps)
+                    meas = largest_stable_dt(cells, nu, m, pred, a.steps)
                     rows.append(dict(method=m, poisson=nu, cells=f"{cells[0]}x{cells[1]}",
                                      h=3.0 / cells[0], omega_max=omega, predicted_dt=pred,
                                      measured_dt=meas, ratio=meas / pred))
-                    print(LIMITS.row(m, nu, rows[-1]["cells"], 3.0 / cells[0], pred, meas,
-                                     meas / pred), flush=True)
+                    print(LIMITS.row(*(rows[-1][k] for k in ("method", "poisson", "cells", "h",
+                          "predicted_dt", "measured_dt", "ratio"))), flush=True)
         harness.write_csv(a.out / "stability.csv", rows)
         plot(rows, a.out)
     if "implicit" in parts:
