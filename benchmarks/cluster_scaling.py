@@ -1,30 +1,22 @@
-"""Variants/s of a farmed sweep against the number of Dask workers, and the overhead per task.
+"""Variants/s of a farmed sweep against the number of Dask workers, and the overhead per task
+(docs/scaling.md).
 
-The variants: the clamped beam under an end traction (``cantilever_traction``, float32,
-series.csv only, no USD) of --cells cells for --duration s (steps of 5e-4 s, a frame every 10),
-Young's moduli spread over 1e5..2e5 Pa. Local Dask clusters come from
-``warp_fvm.sim.cluster.connect``: each worker is one process with one device (a CPU core, or one
-GPU with ``--device cuda``).
-
+Variants: ``cantilever_traction`` (float32, series.csv only, no USD) on --cells cells for
+--duration s (dt = 5e-4 s, a frame every 10), Young's moduli spread over 1e5..2e5 Pa; each worker
+of a local cluster (``warp_fvm.sim.cluster.connect``) is one process with one device (a CPU core,
+or a GPU with ``--device cuda``).
 0. per variant: the client's expansion time and pickled size, and the bytes of its folder.
-1. round trip: a no-op task submitted and gathered one at a time on 1 worker (median of 100):
-   Dask's own cost per task; and 1000 no-op tasks submitted at once: the scheduler's rate.
-2. cost per task, seen from the client, one task at a time on 1 worker: c0, the fixed cost of a
-   task (round trip, stacking and capturing the model, opening files), is the time of a task of
-   one variant of one step; then t(b) for a batch of b variants for each b of --batch-sizes, and
-   c1 = (t(b) - c0) / b at the largest b. c0 stays under 5 % of a task when c1 b >= 19 c0. Done
-   with a frame every 10 and every 50 steps: the difference gives the host cost of one output
-   frame of one variant.
-3. scaling: the sweep of --variants in batches of --batch on W workers for each W of --workers
-   (clusters started and warmed up first, not timed; the configurations take turns), variants/s
-   and speed-up over the first W; and the same batches one after another in this process
-   without Dask (``farm.run_local``). The client and the scheduler share the machine with the
-   workers.
+1. a no-op task's round trip on 1 worker (median of 100), and the rate of 1000 submitted at once.
+2. one task at a time on 1 worker: c0, the fixed cost of a task (round trip, stacking, graph
+   capture, files), is a task of one variant of one step; c1 = (t(b) - c0) / b at the largest b
+   of --batch-sizes; c0 < 5 % of a task when c1 b >= 19 c0. With a frame every 10 and every 50
+   steps: their difference is the host cost of one output frame of one variant.
+3. --variants in batches of --batch on W workers for each W of --workers (warmed up first; the
+   configurations take turns), and in this process without Dask (``farm.run_local``).
 4. where the host time of a batch goes (cProfile, one batch of 16 in this process).
-
-Times are the best of --repeats: the machine may be shared, and the fastest repeat is the one
-least disturbed. Prints the tables and writes one CSV (columns: part, device, workers, batch,
-variants, seconds, variants_per_second, triangle_steps_per_second, note).
+Times are the best of --repeats (the least disturbed on a shared machine). Writes one CSV
+(columns: part, device, workers, batch, variants, seconds, variants_per_second,
+triangle_steps_per_second, note).
 """
 
 import cProfile
@@ -47,9 +39,7 @@ from warp_fvm.sim.farm import SweepPlan, auto_batch_size, run_batch, run_local
 OPTIONS = {"--workers": "1,2", "--variants": 64, "--cells": "50x12", "--duration": 0.5,
            "--batch-sizes": "1,2,4,8,16", "--batch": 8, "--repeats": 5}
 PROFILED = {"Frame.row (dataclasses.asdict)": ("diagnostics.py", "row"),  # (file, function)
-            "Simulation.check": ("simulation.py", "check"),
-            "Simulation.step": ("simulation.py", "step"),
-            "Simulation.frames": ("simulation.py", "frames")}
+            **{f"Simulation.{f}": ("simulation.py", f) for f in ("check", "step", "frames")}}
 
 
 def plan(a, out, n, duration=None, batch=None, every=10):
@@ -95,13 +85,13 @@ def host_profile(p, b, device):
                    for label, (fn, name) in PROFILED.items()}
 
 
-def task_time(farm, p, b, device, repeats, tmp):
+def task_time(farm, p, b, device, repeats):
     """The best of ``repeats`` client wall times [s] of a batch_task of the first ``b`` variants
     of ``p`` (after one that warms the worker up), and its own ``seconds`` in that one."""
     payload = [(i, *p.variants[i]) for i in range(b)]
     runs = []
     for r in range(repeats + 1):
-        out = tmp / f"b{b}_{r}"
+        out = p.out_dir / f"b{b}_{r}"
         t0 = time.perf_counter()
         got = farm.client.submit(batch_task, payload, str(out), device, False,
                                  pure=False).result()
@@ -160,35 +150,33 @@ def main():
                          triangle_steps_per_second=n * work / seconds, note=note))
 
     sizes = [int(s) for s in a.batch_sizes.split(",")]
-    big, per = max(sizes), {}  # per[frames, b]: (t(b) - c0) / b [s]
+    big, per = max(sizes), {}  # per[every, b]: (t(b) - c0) / b [s]
+    frames = {every: scene.time.steps // every + 1 for every in (10, 50)}  # a frame every 10, 50
     with connect(workers=1, cuda=cuda) as farm:
         rt, rate = dask_costs(farm)
         row("round_trip", 1, 0, 1, rt, "no-op task, one at a time")
         row("throughput", 1, 0, 1000, 1000 / rate, "1000 no-op tasks submitted at once")
         print(f"\n1. round trip of a no-op task (1 worker): {rt * 1e3:.2f} ms; 1000 submitted "
               f"at once: {rate:.0f} tasks/s")
-        c0, _ = task_time(farm, plan(a, tmp / "one_step", 1, 5e-4, every=1), 1, kind,
-                          a.repeats, tmp)
+        c0, _ = task_time(farm, plan(a, tmp / "one_step", 1, 5e-4, every=1), 1, kind, a.repeats)
         row("fixed", 1, 1, 1, c0, "a task of one variant, one step")
         print(f"\n2. fixed cost of a task: one variant of one step: c0 = {c0 * 1e3:.1f} ms "
               f"(round trip, stacking, graph capture, files)")
-        for every in (10, 50):  # a frame every 10 steps, every 50
-            frames = scene.time.steps // every + 1
+        for every, n in frames.items():
             q = plan(a, tmp / f"plan{every}", big, every=every)
-            print(f"\n   one batch_task at a time on 1 worker, {frames} frames a variant "
+            print(f"\n   one batch_task at a time on 1 worker, {n} frames a variant "
                   f"(best of {a.repeats})")
             print(f"{'b':>8} {'client s':>10} {'in task s':>10} {'(t - c0)/b':>11}")
             for b in sizes:
-                seconds, inside = task_time(farm, q, b, kind, a.repeats, tmp)
-                per[frames, b] = (seconds - c0) / b
-                row("task", 1, b, b, seconds, f"{frames} frames; in task {inside:.6g} s")
-                print(f"{b:>8} {seconds:>10.4f} {inside:>10.4f} {per[frames, b]:>11.4f}")
-    frames_10, frames_50 = scene.time.steps // 10 + 1, scene.time.steps // 50 + 1
-    c1 = per[frames_10, big]
-    per_frame = (c1 - per[frames_50, big]) / (frames_10 - frames_50)
-    stepping = c1 - frames_10 * per_frame
+                seconds, inside = task_time(farm, q, b, kind, a.repeats)
+                per[every, b] = (seconds - c0) / b
+                row("task", 1, b, b, seconds, f"{n} frames; in task {inside:.6g} s")
+                print(f"{b:>8} {seconds:>10.4f} {inside:>10.4f} {per[every, b]:>11.4f}")
+    c1 = per[10, big]
+    per_frame = (c1 - per[50, big]) / (frames[10] - frames[50])
+    stepping = c1 - frames[10] * per_frame
     bmin = 19 * c0 / c1
-    print(f"\n   c1 = {c1 * 1e3:.2f} ms per variant at b = {big} with {frames_10} frames, of "
+    print(f"\n   c1 = {c1 * 1e3:.2f} ms per variant at b = {big} with {frames[10]} frames, of "
           f"which {per_frame * 1e3:.3f} ms per frame (host: diagnostics, checks, its series "
           f"row) and {stepping * 1e3:.2f} ms the rest ({work / max(stepping, 1e-12):.3g} "
           f"triangle-steps/s)")

@@ -1,15 +1,13 @@
-"""Stability study: the largest stable time step of each integrator against mesh size, implicit
-methods beyond it, and the StVK failure of seed §6.1 with the Neo-Hookean that survives it.
+"""Stability study (docs/stability.md): the largest stable time step of each integrator against
+mesh size, implicit methods beyond it, and the StVK failure of seed §6.1.
 
 ``limits``: the clamped 3 m × 1.5 m beam (E = 1e5 Pa, ρ = 100 kg/m³, plane strain) on 7×2 …
-56×16 cells, ν = 0.3 and 0.45, every vertex starting with a small random velocity. A step is
-*stable* when --steps steps pass the run's failure checks; the largest stable dt is bisected (to
-1 %) between 0.2 and 3 × the prediction 2/ω_max (2√2/ω_max for RK4), ω_max by power iteration on
-M⁻¹K at rest. ``implicit``: implicit Euler and midpoint at 1–100 × the symplectic-Euler limit on
-14×4, their probe error against a converged explicit reference. ``stvk``: P₁₁ against the stretch
-a for F = diag(a, 1) from the package's material functions (the seed's Fig. 20), and the mean
-nodal elastic force over time in the ``crush`` scene, StVK (stops with an inverted triangle) and
-Neo-Hookean (completes; Fig. 22).
+56×16 cells, ν = 0.3 and 0.45, from small random vertex velocities; the largest dt at which
+--steps steps pass the failure checks, bisected (to 1 %) in [0.2, 3] × the prediction 2/ω_max
+(2√2/ω_max for RK4), ω_max by power iteration on M⁻¹K at rest. ``implicit``: implicit Euler and
+midpoint at 1–100 × the symplectic-Euler limit on 14×4, their probe error against a converged
+explicit reference. ``stvk``: P₁₁(a) at F = diag(a, 1) (seed Fig. 20) and the mean nodal elastic
+force in ``crush``: StVK stops with an inverted triangle, Neo-Hookean completes (Fig. 22).
 
 Writes docs/stability.csv, stability_implicit.csv, stability.png, stress_response.png and
 crush_force.png (``--only`` picks the parts).
@@ -47,11 +45,19 @@ def scene(cells, poisson, method="symplectic_euler", dt=1e-3, steps=1000, every=
         "integrator": {"method": method}, "fixed": [{"side": "left"}]}, **extra))
 
 
-def frames(sim, every: int):
-    """Step ``sim`` to its end ``every`` steps at a time, yielding each Frame (unchecked)."""
-    while sim.step_count < sim.total_steps:
-        sim.step(every)
-        yield sim.diagnostics()
+def run_checked(sim, every: int, sample=None):
+    """Step ``sim`` to its end ``every`` steps at a time: the ``sample(frame)`` of each output
+    frame, taken before its failure check, and the SimulationFailure that stopped it (or None)."""
+    samples = []
+    try:
+        while sim.step_count < sim.total_steps:
+            sim.step(every)
+            frame = sim.diagnostics()
+            samples.append(sample and sample(frame))
+            sim.check(frame)
+    except SimulationFailure as exc:
+        return samples, exc
+    return samples, None
 
 
 def largest_stable_dt(cells, poisson, method, predicted, steps, seed=0) -> float:
@@ -62,12 +68,7 @@ def largest_stable_dt(cells, poisson, method, predicted, steps, seed=0) -> float
         v = 1e-3 * np.random.default_rng(seed).standard_normal((sim.model.vertex_count, 2))
         v[sim.model.fixed_mask] = 0.0
         sim.state.v.assign(v.astype(sim.model.precision.state_np))
-        try:
-            for frame in frames(sim, sc.time.output_every):
-                sim.check(frame)
-        except SimulationFailure:
-            return False
-        return True
+        return run_checked(sim, sc.time.output_every)[1] is None
 
     lo, hi = 0.2 * predicted, 3.0 * predicted  # log-midpoint 0.77 p: not the prediction itself
     if not stable(lo):
@@ -98,21 +99,15 @@ def implicit_rows(poisson=0.3, cells=(14, 4), duration=2.0):
             dt = factor * dt_c
             sc = scene(cells, poisson, method, dt, max(1, round(duration / dt)), 1, **load)
             sim, start = Simulation(sc, "cpu"), time.perf_counter()
-            failure, t, u = None, [0.0], [0.0]
-            try:
-                for frame in frames(sim, 1):
-                    sim.check(frame)
-                    t.append(frame.time)
-                    u.append(frame.probe_uy)
-            except SimulationFailure as exc:
-                failure = str(exc)
-            err = np.sqrt(np.mean((np.array(u) - np.interp(t, t_ref, u_ref)) ** 2))
-            stats = sim.solver.stats
+            tu, failure = run_checked(sim, 1, lambda frame: (frame.time, frame.probe_uy))
+            t, u = np.array([(0.0, 0.0)] + tu[:-1 if failure else None]).T  # the failed one out
+            err, stats = np.sqrt(np.mean((u - np.interp(t, t_ref, u_ref)) ** 2)), sim.solver.stats
             rows.append(dict(method=method, dt_over_explicit_limit=factor, dt=dt,
                              bounded=failure is None, rms_probe_error=err,
                              peak_reference=np.abs(u_ref).max(),
                              newton_per_step=stats.newton / max(stats.steps, 1),
-                             wall_s=time.perf_counter() - start, failure=(failure or "")[:80]))
+                             wall_s=time.perf_counter() - start,
+                             failure="" if failure is None else str(failure)[:80]))
     return rows
 
 
@@ -152,25 +147,9 @@ def p11(model: str, a: np.ndarray, lam: float, mu: float) -> np.ndarray:
     return out.numpy()
 
 
-def crush_history(model: str):
-    """The ``crush`` scene with material ``model``: output times t [s], the mean magnitude of the
-    elastic force on the free vertices [N] at each, and the SimulationFailure (None if it ran
-    to the end)."""
-    sim = Simulation(load_scene("crush", [f'material.model="{model}"']), "cpu")
-    free = ~sim.model.fixed_mask
-    t, force, failed = [0.0], [0.0], None
-    try:
-        for frame in frames(sim, sim.scene.time.output_every):
-            t.append(frame.time)
-            force.append(np.linalg.norm(sim.elastic_forces()[free], axis=1).mean())
-            sim.check(frame)
-    except SimulationFailure as exc:
-        failed = exc
-    return np.array(t), np.array(force), failed
-
-
 def stvk_figures(out) -> None:
-    """out/stress_response.png and out/crush_force.png (module docstring)."""
+    """out/stress_response.png, and out/crush_force.png: the mean magnitude of the elastic force
+    on the free vertices [N] at each output frame of ``crush``, until it fails or ends."""
     lam, mu = lame(1e5, 0.3)
     s = np.linspace(-1.5, 1.5, 301)
     fig, ax = harness.figure(figsize=(6, 4))
@@ -187,7 +166,11 @@ def stvk_figures(out) -> None:
     print(f"StVK largest compressive resistance: {worst:.4g} Pa at a = 1/sqrt(3)")
     fig, ax = harness.figure(figsize=(6, 4))
     for model in ("stvk", "neo_hookean"):
-        t, f, failed = crush_history(model)
+        sim = Simulation(load_scene("crush", [f'material.model="{model}"']), "cpu")
+        free = ~sim.model.fixed_mask
+        tf, failed = run_checked(sim, sim.scene.time.output_every, lambda frame: (
+            frame.time, np.linalg.norm(sim.elastic_forces()[free], axis=1).mean()))
+        t, f = np.array([(0.0, 0.0)] + tf).T
         end = f"failed at t = {failed.time:.3g} s" if failed else "completed"
         ax.plot(t, f, label=f"{model} ({end})")
         print(f"crush, {model}: {end}; peak mean |f| {f.max():.4g} N at "
@@ -218,8 +201,8 @@ def main():
                     rows.append(dict(method=m, poisson=nu, cells=f"{cells[0]}x{cells[1]}",
                                      h=3.0 / cells[0], omega_max=omega, predicted_dt=pred,
                                      measured_dt=meas, ratio=meas / pred))
-                    print(LIMITS.row(*(rows[-1][k] for k in ("method", "poisson", "cells", "h",
-                          "predicted_dt", "measured_dt", "ratio"))), flush=True)
+                    print(LIMITS.row(m, nu, rows[-1]["cells"], 3.0 / cells[0], pred, meas,
+                                     meas / pred), flush=True)
         harness.write_csv(a.out / "stability.csv", rows)
         plot(rows, a.out)
     if "implicit" in parts:
