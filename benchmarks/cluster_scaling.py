@@ -24,7 +24,6 @@ import logging
 import os
 import pstats
 import shutil
-import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -75,9 +74,7 @@ def host_profile(p, b, device):
     batch = [(i, *p.variants[i]) for i in range(b)]
     run_batch(batch, p.out_dir / "warm", device, False)
     prof = cProfile.Profile()
-    prof.enable()
-    run_batch(batch, p.out_dir / "profiled", device, False)
-    prof.disable()
+    prof.runcall(run_batch, batch, p.out_dir / "profiled", device, False)
     stats = pstats.Stats(prof).stats
     total = max(ct for (_, _, name), (_, _, _, ct, _) in stats.items() if name == "run_batch")
     return total, {label: sum(ct for (f, _, n), (_, _, _, ct, _) in stats.items()
@@ -209,7 +206,7 @@ def main():
     for w, ts in times.items():
         seconds = min(ts)
         row("scaling", w, a.batch, a.variants, seconds,
-            "in this process, no Dask" if w == 0 else f"median {statistics.median(ts):.4g} s")
+            "in this process, no Dask" if w == 0 else f"median {np.median(ts):.4g} s")
         print(f"{w or 'no Dask':>8} {seconds:>8.3f} {a.variants / seconds:>11.3g} "
               f"{a.variants * work / seconds:>12.3g} "
               f"{'' if w == 0 else f'{base / seconds:>8.2f}x'}")

@@ -64,7 +64,8 @@ def largest_stable_dt(cells, poisson, method, predicted, steps, seed=0) -> float
     """The largest dt [s] (to 1 %, bisected in [0.2, 3] × ``predicted``) at which ``steps`` steps
     from random vertex velocities (1e-3 m/s) pass the failure checks; NaN if 0.2 × fails."""
     def stable(dt):
-        sim = Simulation(sc := scene(cells, poisson, method, dt, steps), "cpu")
+        sc = scene(cells, poisson, method, dt, steps)
+        sim = Simulation(sc, "cpu")
         v = 1e-3 * np.random.default_rng(seed).standard_normal((sim.model.vertex_count, 2))
         v[sim.model.fixed_mask] = 0.0
         sim.state.v.assign(v.astype(sim.model.precision.state_np))
@@ -131,20 +132,11 @@ def plot(rows, out):
 def p11(model: str, a: np.ndarray, lam: float, mu: float) -> np.ndarray:
     """P₁₁ [Pa] at F = diag(a, 1) for each stretch a, from the law's own ``pk1`` (float64, CPU);
     lam, mu: Lamé parameters [Pa]."""
-    law = material_class(model).funcs(wp.float64)
-    mat22d = wp.types.matrix((2, 2), wp.float64)
-
-    @wp.kernel(module="unique")
-    def evaluate(F: wp.array(dtype=mat22d), out: wp.array(dtype=wp.float64)):
-        i = wp.tid()
-        out[i] = law.pk1(F[i], wp.float64(lam), wp.float64(mu))[0, 0]
-
     F = np.zeros((len(a), 2, 2))
     F[:, 0, 0], F[:, 1, 1] = a, 1.0
-    out = wp.zeros(len(a), dtype=wp.float64, device="cpu")
-    wp.launch(evaluate, len(a), inputs=[wp.array(F, dtype=mat22d, device="cpu"), out],
-              device="cpu")
-    return out.numpy()
+    F = wp.array(F, dtype=wp.types.matrix((2, 2), wp.float64), device="cpu")
+    pk1 = material_class(model).funcs(wp.float64).pk1
+    return wp.map(pk1, F, wp.float64(lam), wp.float64(mu), device="cpu").numpy()[:, 0, 0]
 
 
 def stvk_figures(out) -> None:
