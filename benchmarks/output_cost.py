@@ -68,11 +68,9 @@ def child_writer(spec: dict) -> dict:
 
     from warp_fvm.core.mesh import rectangle
 
-    mesh = rectangle(5.0, 2.5, cells=(100, 50))
-    rng = np.random.default_rng(0)
+    mesh, rng = rectangle(5.0, 2.5, cells=(100, 50)), np.random.default_rng(0)
     x0 = mesh.vertices
-    v = rng.standard_normal(x0.shape)
-    energy = rng.random(mesh.triangle_count)
+    v, energy = rng.standard_normal(x0.shape), rng.random(mesh.triangle_count)
     base = _peak_mb()
     from warp_fvm.io.usd import UsdWriter
 

@@ -14,6 +14,7 @@ crush_force.png (``--only`` picks the parts).
 """
 
 import time
+from operator import attrgetter
 
 import numpy as np
 
@@ -86,21 +87,17 @@ def implicit_rows(poisson=0.3, cells=(14, 4), duration=2.0):
     cells = list(cells)
     dt_c = critical_dt(scene_omega_max(scene(cells, poisson)))
     load = {"traction": [{"side": "right", "value": [0.0, -500.0]}]}
-    ref = Simulation(scene(cells, poisson, "verlet", 0.1 * dt_c, round(duration / (0.1 * dt_c)),
-                           1, **load), "cpu")
-    t_ref, u_ref = [0.0], [0.0]
-    while ref.step_count < ref.total_steps:
-        ref.step(1)
-        if ref.step_count % 10 == 0:
-            t_ref.append(ref.time)
-            u_ref.append(ref.diagnostics().probe_uy)
+    steps = round(duration / (0.1 * dt_c)) // 10 * 10  # the reference probe every 10 steps
+    ref = Simulation(scene(cells, poisson, "verlet", 0.1 * dt_c, steps, 10, **load), "cpu")
+    probe = attrgetter("time", "probe_uy")  # (t [s], probe u_y [m]) of a frame
+    t_ref, u_ref = np.array([(0.0, 0.0)] + run_checked(ref, 10, probe)[0]).T
     rows = []
     for method in ("implicit_euler", "implicit_midpoint"):
         for factor in (1, 10, 50, 100):
             dt = factor * dt_c
             sc = scene(cells, poisson, method, dt, max(1, round(duration / dt)), 1, **load)
             sim, start = Simulation(sc, "cpu"), time.perf_counter()
-            tu, failure = run_checked(sim, 1, lambda frame: (frame.time, frame.probe_uy))
+            tu, failure = run_checked(sim, 1, probe)
             t, u = np.array([(0.0, 0.0)] + tu[:-1 if failure else None]).T  # the failed one out
             err, stats = np.sqrt(np.mean((u - np.interp(t, t_ref, u_ref)) ** 2)), sim.solver.stats
             rows.append(dict(method=method, dt_over_explicit_limit=factor, dt=dt,
