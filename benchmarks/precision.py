@@ -3,18 +3,15 @@
 Drift: the Turek–Hron CSM beam (0.35 m × 0.02 m, StVK, μ = 0.5 MPa, ν = 0.4, ρ = 1000 kg/m³,
 plane strain, g = 2 m/s², clamped on the left, 140 × 10 cells = 2800 triangles) released from
 rest, dt = 1e-5 s (a third of the critical step), at its published place (x 0.25…0.6 m) and moved
-by (1000 m, −500 m). For each precision (and mixed with a float64 force accumulator) the run
-records the drift of the total energy K + U + G against the largest K + U, the round-off heat the
-failure check predicts for it (``core/roundoff.py``), the final probe displacement and whether the
-default checks pass.
-
-Cost: the explicit step [µs] of the 14 × 4 cantilever and of larger rectangles in each precision
-(graph replay), on the device given.
-
+by (1000 m, −500 m). Per precision (and mixed with a float64 force accumulator): the drift of the
+total energy K + U + G [J] against the largest K + U, the round-off heat the failure check
+predicts (``core/roundoff.py``), the final probe u_y [m] and whether the default checks pass.
+Cost: one explicit step [µs] (graph replay) of the 14 × 4 cantilever and of larger rectangles.
 Writes ``<out>_drift.csv``, ``<out>_cost_<device>.csv`` and ``<out>_drift.png``, and prints both
 tables. ``--quick``: 0.3 s of beam time and small meshes (a smoke test).
 """
 
+import dataclasses
 import time
 from pathlib import Path
 
@@ -28,12 +25,13 @@ DRIFT = harness.Table(("precision", -12, ""), ("offset", 14, ""), ("steps", 7, "
                       ("max K+U [J]", 12, ".4g"), ("drift [J]", 11, ".3e"),
                       ("drift/maxKU", 11, ".3e"), ("predicted", 10, ".3e"),
                       ("probe uy", 11, ".5g"), ("check", -1, ""))
+DRIFT_KEYS = ("steps", "max_k_plus_u", "drift", "relative_drift", "predicted_heat", "probe_uy",
+              "check")  # of the DRIFT columns after precision and offset
 
 
 def precision_object(name: str):
     """The precision of a row: the three named ones, or mixed with a float64 accumulator."""
     import warp as wp
-
     from warp_fvm.core.precision import PRECISIONS as NAMED, Precision
 
     if name == "mixed_acc64":
@@ -42,6 +40,7 @@ def precision_object(name: str):
 
 
 def beam_scene(offset, duration: float, cells=(140, 10)) -> dict:
+    """The CSM beam (module docstring) moved by ``offset`` [m], ``duration`` [s] long."""
     return {"name": "csm_beam",
             "mesh": {"shape": "rectangle", "length": 0.35, "height": 0.02,
                      "origin": [0.25 + offset[0], 0.19 + offset[1]], "cells": list(cells),
@@ -55,19 +54,13 @@ def beam_scene(offset, duration: float, cells=(140, 10)) -> dict:
 def simulation(scene, precision, device):
     """A Simulation of ``scene`` built with an explicit precision object."""
     from warp_fvm import Simulation
-    from warp_fvm.core.probes import probe_at
-    from warp_fvm.io.scene_build import builder_from_scene, scene_solver
 
-    builder = builder_from_scene(scene)
-    builder.precision = precision
-    model = builder.finalize(device)
-    return Simulation.from_model(model, scene_solver(model, scene), dt=scene.time.dt,
-                                 output_every=scene.time.output_every,
-                                 probes=[probe_at(scene.mesh, scene.probe)], scene=scene,
-                                 name=scene.name)
+    return Simulation(dataclasses.replace(scene, precision=precision), device)
 
 
 def drift_row(name: str, offset, duration: float, device: str, cells) -> dict:
+    """One drift run: the energies [J] and the rest of the module docstring, the wall time [s],
+    and for the plot the change of the total energy at each output frame at ``times`` [s]."""
     from warp_fvm import SimulationFailure, parse_scene
 
     scene = parse_scene(beam_scene(offset, duration, cells))
@@ -83,15 +76,14 @@ def drift_row(name: str, offset, duration: float, device: str, cells) -> dict:
         failure = str(exc)[:80]
     wall = time.perf_counter() - start
     total = np.array([f.total for f in frames])
+    series, steps = total - total[0], frames[-1].step
     mech = max(f.kinetic + f.elastic for f in frames)
-    steps = frames[-1].step
     return {"precision": name, "offset_x": offset[0], "offset_y": offset[1], "steps": steps,
-            "max_k_plus_u": mech, "drift": total[-1] - total[0],
-            "max_excess": float(np.max(total - total[0])),
-            "relative_drift": (total[-1] - total[0]) / mech,
+            "max_k_plus_u": mech, "drift": series[-1], "max_excess": float(np.max(series)),
+            "relative_drift": series[-1] / mech,
             "predicted_heat": steps * float(sim.round_off.heat_per_step[0]),
             "probe_uy": frames[-1].probe_uy, "check": failure or "pass", "wall_s": wall,
-            "series": total - total[0], "times": np.array([f.time for f in frames])}
+            "series": series, "times": np.array([f.time for f in frames])}
 
 
 def step_cost(name: str, cells, device: str, min_time: float) -> float:
@@ -106,15 +98,14 @@ def step_cost(name: str, cells, device: str, min_time: float) -> float:
 
 
 def plot(path: Path, rows: list[dict]) -> None:
+    """|total energy change| / max(K + U) of each drift row over time."""
     fig, ax = harness.figure(figsize=(8, 4.5), layout="constrained")
     for r in rows:
-        style = "-" if r["offset_x"] == 0 else "--"
-        label = f"{r['precision']}, offset ({r['offset_x']:g}, {r['offset_y']:g}) m"
         ax.semilogy(r["times"][1:], np.abs(r["series"][1:]) / r["max_k_plus_u"] + 1e-16,
-                    style, label=label)
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("|total − total(0)| / max(K + U)")
-    ax.set_title("CSM beam under gravity from rest, dt = 1e-5 s")
+                    "-" if r["offset_x"] == 0 else "--",
+                    label=f"{r['precision']}, offset ({r['offset_x']:g}, {r['offset_y']:g}) m")
+    ax.set(xlabel="time [s]", ylabel="|total − total(0)| / max(K + U)",
+           title="CSM beam under gravity from rest, dt = 1e-5 s")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7)
     fig.savefig(path, dpi=100)
@@ -123,9 +114,8 @@ def plot(path: Path, rows: list[dict]) -> None:
 def main(argv=None) -> None:
     p = harness.parser(__doc__.split("\n")[0], quick="0.3 s of beam time, small meshes")
     p.add_argument("--skip-drift", action="store_true", help="cost table only (GPU runs)")
-    p.add_argument("--sizes", default=None,
-                   help="cost meshes as NXxNY,... (default: 14x4,200x50 and on CUDA "
-                        "708x708,1000x1000: 1M and 2M triangles)")
+    p.add_argument("--sizes", default=None, help="cost meshes as NXxNY,... (default: 14x4,200x50 "
+                   "and on CUDA 708x708,1000x1000: 1M and 2M triangles)")
     p.add_argument("--out", type=Path, default=Path("benchmarks/results/precision"))
     a = p.parse_args(argv)
     device = harness.init_device(a.device)
@@ -135,21 +125,18 @@ def main(argv=None) -> None:
         rows = [drift_row(n, o, duration, a.device, cells) for o in OFFSETS for n in PRECISIONS]
         print(DRIFT.header())
         for r in rows:
-            print(DRIFT.row(r["precision"], str((r["offset_x"], r["offset_y"])), r["steps"],
-                            r["max_k_plus_u"], r["drift"], r["relative_drift"],
-                            r["predicted_heat"], r["probe_uy"], r["check"]))
+            print(DRIFT.row(r["precision"], str((r["offset_x"], r["offset_y"])),
+                            *(r[k] for k in DRIFT_KEYS)))
         harness.write_csv(out("_drift.csv"), rows, [k for k in rows[0] if k not in
                                                      ("series", "times")], device=device)
         plot(out("_drift.png"), rows)
-    sizes = a.sizes or ("14x4,200x50" + ("" if a.quick or device.is_cpu
-                                          else ",708x708,1000x1000"))
+    sizes = a.sizes or "14x4,200x50" + ("" if a.quick or device.is_cpu else ",708x708,1000x1000")
     cost = []
     for label, nx, ny in harness.parse_sizes(sizes):
-        row = {"cells": label, "triangles": 2 * nx * ny}
-        for n in PRECISIONS:
-            row[f"{n}_us"] = step_cost(n, (nx, ny), a.device, 0.2 if a.quick else 1.0)
-        row["mixed_over_float32"] = row["mixed_us"] / row["float32_us"]
-        cost.append(row)
+        us = {f"{n}_us": step_cost(n, (nx, ny), a.device, 0.2 if a.quick else 1.0)
+              for n in PRECISIONS}
+        cost.append({"cells": label, "triangles": 2 * nx * ny, **us,
+                     "mixed_over_float32": us["mixed_us"] / us["float32_us"]})
     print(f"\nstep cost [µs] on {device.name if device.is_cuda else 'cpu'}")
     table = harness.Table(("cells", 10, ""), ("triangles", 10, "d"),
                           *((n, 12, ".2f") for n in PRECISIONS), (" mixed/float32", -1, ""))

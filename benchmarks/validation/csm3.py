@@ -1,21 +1,21 @@
 """Turek & Hron's CSM3 benchmark for both strain schemes over refined meshes, the window of
-the estimator over a 10 s run, and the shipped scene timed.
+the estimator over a 10 s run, and the shipped scene timed (problem, estimator and timing:
+``csm3_problem.py``).
 
-The problem, the estimator and the timing: ``csm3_problem.py``. Series: each scheme on the
-right-diagonal meshes 70 × 4, 140 × 8, 280 × 16 (square 5, 2.5, 1.25 mm cells; triangles
-also 560 × 32, since they approach the limit slowly) and on the alternate diagonals 70 × 4,
-140 × 8; symplectic Euler at 0.9 × its critical step, mixed
-precision. Each series' mesh limit is the Richardson extrapolation of its three finest meshes
-with the observed order (``limit``). The window study runs the edge scheme on 140 × 8 for 10 s
-and applies the estimator to each whole period. Last, ``scenes/csm3.toml`` as shipped (its
-mesh file and step) is run three times and its best stepping wall time reported.
+Series: each scheme on the right-diagonal meshes 70 × 4, 140 × 8, 280 × 16 (square 5, 2.5,
+1.25 mm cells; triangles also 560 × 32: they approach the limit slowly) and on the alternate
+diagonals 70 × 4, 140 × 8; symplectic Euler at 0.9 × its critical step, mixed precision. A
+series' mesh limit is the Richardson extrapolation of its three finest meshes with the observed
+order (``limit``). The window study applies the estimator to each whole period of 10 s of the
+edge scheme on 140 × 8. Last, ``scenes/csm3.toml`` as shipped is run three times (best
+stepping wall time).
 
-Writes OUT/csm3.csv (every mesh row, the limits and the scene), OUT/csm3_periods.csv (the
-estimator on each whole period of the 10 s run) and OUT/csm3.png, and prints the table; on a GPU OUT/csm3_<gpu>.csv and .png (``csm3_h100`` on an H100).
+Writes OUT/csm3.csv (every mesh row, the limits and the scene), OUT/csm3_periods.csv (each
+whole period of the 10 s run) and OUT/csm3.png, and prints the table; on a GPU
+OUT/csm3_<gpu>.csv and .png (``csm3_h100`` on an H100).
 """
 
-from __future__ import annotations
-
+import itertools
 import sys
 import time
 from pathlib import Path
@@ -33,24 +33,26 @@ SERIES = [("edge", "right", ((70, 4), (140, 8), (280, 16))),
           ("edge", "alternate", ((70, 4), (140, 8))),
           ("triangle", "alternate", ((70, 4), (140, 8)))]
 QUICK_SERIES = [("edge", "right", ((70, 4), (140, 8))), ("triangle", "right", ((70, 4),))]
+MARKERS = {("edge", "right"): "o", ("triangle", "right"): "s", ("edge", "alternate"): "^",
+           ("triangle", "alternate"): "v"}  # of each series in the plot
+LINES = {"edge": "-", "triangle": ":"}  # line style of each scheme in the plot
+ERRORS = (("uy_amplitude", "C3", "o-"), ("frequency", "C2", "s-"))  # key, colour, style
 LONG = Config(140, 8, "edge")  # the 10 s run of the window study
 LONG_DURATION = 10.0  # s: the span of the paper's plots
 QUANTITIES = ("uy_amplitude", "frequency", "uy_mean", "ux_mean")
 PERIOD_COLUMNS = ("t_first", "t_last", "frequency", "uy_mean", "uy_amplitude", "uy_min",
                   "uy_max", "ux_mean", "ux_amplitude")
 COLUMNS = ("scheme", "diagonal", "cells", "nx", "ny", "triangles", "method", "precision",
-           "dt", "dt_over_limit", "steps", "simulated", "frequency", "uy_mean", "uy_amplitude",
-           "uy_min", "uy_max", "ux_mean", "ux_amplitude", "frequency_error",
+           "dt", "dt_over_limit", "steps", "simulated", *PERIOD_COLUMNS[2:], "frequency_error",
            "uy_amplitude_error", "uy_mean_error", "ux_mean_error", "ux_amplitude_error", "error",
            "wall_s", "setup_s", "device", "failure")
+HEADER = (f"{'scheme':8} {'diagonal':9} {'cells':>7} {'tri':>6} {'dt [s]':>9} {'steps':>7} "
+          f"{'u_y mean ± amplitude [mm]':>36} {'f [Hz]':>16} {'u_x [mm]':>17} {'wall':>8}")
 
 
-def row(r: dict, device: str) -> dict:
-    """A CSV row of a ``run`` result."""
-    c = r["config"]
-    return {"scheme": c.scheme, "diagonal": c.diagonal, "cells": c.cells, "nx": c.nx,
-            "ny": c.ny, "method": c.method, "precision": c.precision, "device": device,
-            **{k: r[k] for k in COLUMNS if k in r}}
+def percent(value: float, key: str) -> float:
+    """The error of ``value`` against the paper's ``key`` [%]."""
+    return 100 * (value / PAPER[key] - 1)
 
 
 def limit(rows: list[dict], key: str) -> tuple[float, float]:
@@ -66,28 +68,26 @@ def limit(rows: list[dict], key: str) -> tuple[float, float]:
 
 
 def study(device: str, quick: bool = False, log=print) -> tuple[list[dict], dict, dict]:
-    """Rows of every mesh of every series, the limits per series and the long run."""
+    """CSV rows of every mesh of every series, the limits per series and the long run."""
     warm_up(device)
     rows, limits, results = [], {}, {}
     for scheme, diagonal, meshes in (QUICK_SERIES if quick else SERIES):
         sel = []
         for nx, ny in meshes:
-            r = run(Config(nx, ny, scheme, diagonal=diagonal), device)
-            results[scheme, diagonal, nx, ny] = r
-            sel.append(row(r, device))
+            c = Config(nx, ny, scheme, diagonal=diagonal)
+            r = results[scheme, diagonal, nx, ny] = run(c, device)
+            sel.append({"scheme": scheme, "diagonal": diagonal, "cells": c.cells, "nx": nx,
+                        "ny": ny, "method": c.method, "precision": c.precision,
+                        "device": device, **{k: r[k] for k in COLUMNS if k in r}})
             log(table_line(sel[-1]))
         rows += sel
         limits[scheme, diagonal] = {k: limit(sel, k) for k in QUANTITIES}
     long = None
     if not quick:
         r = run(LONG, device, duration=LONG_DURATION)
-        per = []
-        for k in range(100):
-            e = estimate(r["t"], r["ux"], r["uy"], 1, k)
-            if not np.isfinite(e["frequency"]):
-                break
-            per.append(e)
-        long = {"result": r, "periods": per}
+        per = (estimate(r["t"], r["ux"], r["uy"], 1, k) for k in range(100))
+        long = {"result": r,
+                "periods": list(itertools.takewhile(lambda e: np.isfinite(e["frequency"]), per))}
     return rows, limits, {"results": results, "long": long}
 
 
@@ -100,14 +100,10 @@ def table_line(r: dict) -> str:
             f"{r['wall_s']:6.2f} s {r['failure']}")
 
 
-HEADER = (f"{'scheme':8} {'diagonal':9} {'cells':>7} {'tri':>6} {'dt [s]':>9} {'steps':>7} "
-          f"{'u_y mean ± amplitude [mm]':>36} {'f [Hz]':>16} {'u_x [mm]':>17} {'wall':>8}")
-
-
 def scene_run(device: str, repeats: int = 3) -> dict:
-    """The shipped ``scenes/csm3.toml`` (its own mesh file, scheme and step), sampled
-    every ``SAMPLE`` s as ``run`` does, ``repeats`` times: the estimates, the best stepping wall
-    time and the best setup time [s] (scene, mesh file, critical step, model)."""
+    """The shipped ``scenes/csm3.toml`` (its own mesh file, scheme and step) sampled every
+    ``SAMPLE`` s as ``run`` does, ``repeats`` times: the estimates and timings [s] of the run
+    of the best stepping wall time (its setup: scene, mesh file, model) and every wall time."""
     from warp_fvm import Simulation, load_scene
 
     runs = []
@@ -115,67 +111,54 @@ def scene_run(device: str, repeats: int = 3) -> dict:
         start = time.perf_counter()
         sim = Simulation(load_scene(ROOT / "scenes" / "csm3.toml"), device)
         setup = time.perf_counter() - start
-        r = sample_tip(sim, max(1, int(round(SAMPLE / sim.dt))), sim.scene.time.duration)
-        r["setup_s"] += setup
-        runs.append(r)
+        runs.append(sample_tip(sim, max(1, int(round(SAMPLE / sim.dt))), sim.scene.time.duration))
+        runs[-1]["setup_s"] += setup
     best = min(runs, key=lambda r: r["wall_s"])
     return {**best, "walls": [r["wall_s"] for r in runs], "scheme": sim.model.scheme,
             "cells": "scene"}
 
 
 def plot(rows, limits, extra, path: Path) -> None:
-    """Tip histories of the first period, the 10 s run with its per-period estimates, and the
+    """Tip histories of the first period, the 10 s run with its per-period errors, and the
     errors against the paper over the meshes."""
     fig, (a1, a2, a3) = harness.figure(1, 3, figsize=(16, 4.6))
-    lo, hi = (PAPER["uy_mean"] - PAPER["uy_amplitude"], PAPER["uy_mean"] + PAPER["uy_amplitude"])
     for (scheme, diagonal, nx, ny), r in extra["results"].items():
-        if diagonal != "right":
-            continue
-        a1.plot(r["t"], 1e3 * r["uy"], lw=1.0, ls="-" if scheme == "edge" else ":",
-                label=f"{scheme} {nx}x{ny}")
+        if diagonal == "right":
+            a1.plot(r["t"], 1e3 * r["uy"], lw=1.0, ls=LINES[scheme], label=f"{scheme} {nx}x{ny}")
     for ax in (a1, a2):
-        ax.axhline(1e3 * lo, color="k", lw=0.7, ls="--", label="paper: min, max")
-        ax.axhline(1e3 * hi, color="k", lw=0.7, ls="--")
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel("u_y(A) [mm]")
+        for sign, label in ((-1, "paper: min, max"), (1, None)):
+            ax.axhline(1e3 * (PAPER["uy_mean"] + sign * PAPER["uy_amplitude"]), color="k",
+                       lw=0.7, ls="--", label=label)
+        ax.set(xlabel="t [s]", ylabel="u_y(A) [mm]")
     a1.set_title("first period after release (right diagonals)")
     a1.legend(fontsize=7)
-    long = extra.get("long")
-    if long:
-        r = long["result"]
-        a2.plot(r["t"], 1e3 * r["uy"], lw=0.6, color="C0", label=f"edge {LONG.cells}")
+    if long := extra.get("long"):
+        a2.plot(long["result"]["t"], 1e3 * long["result"]["uy"], lw=0.6, color="C0",
+                label=f"edge {LONG.cells}")
         ax2 = a2.twinx()
         mids = [0.5 * (e["t_first"] + e["t_last"]) for e in long["periods"]]
-        ax2.plot(mids, [100 * (e["uy_amplitude"] / PAPER["uy_amplitude"] - 1)
-                        for e in long["periods"]], "o-", color="C3", ms=3, label="amplitude")
-        ax2.plot(mids, [100 * (e["frequency"] / PAPER["frequency"] - 1)
-                        for e in long["periods"]], "s-", color="C2", ms=3, label="frequency")
+        for key, color, style in ERRORS:
+            ax2.plot(mids, [percent(e[key], key) for e in long["periods"]], style, color=color,
+                     ms=3, label=key.removeprefix("uy_"))
         ax2.set_ylabel("per-period error against the paper [%]")
         ax2.legend(fontsize=7, loc="center right")
         a2.set_title(f"{LONG_DURATION:g} s from rest: each whole period")
         a2.legend(fontsize=7, loc="lower left")
-    for (scheme, diagonal), marker in ((("edge", "right"), "o"), (("triangle", "right"), "s"),
-                                       (("edge", "alternate"), "^"),
-                                       (("triangle", "alternate"), "v")):
+    for (scheme, diagonal), marker in MARKERS.items():
         sel = [r for r in rows if (r["scheme"], r["diagonal"]) == (scheme, diagonal)]
-        if not sel:
-            continue
-        ny = [r["ny"] for r in sel]
-        a3.semilogy(ny, [100 * abs(r["uy_amplitude_error"]) for r in sel], marker=marker,
-                    color="C3", ls="-" if scheme == "edge" else ":",
-                    label=f"amplitude, {scheme} {diagonal}")
-        a3.semilogy(ny, [100 * abs(r["frequency_error"]) for r in sel], marker=marker,
-                    color="C2", ls="-" if scheme == "edge" else ":",
-                    label=f"frequency, {scheme} {diagonal}")
-    for key, color in (("uy_amplitude", "C3"), ("frequency", "C2")):
+        for key, color, _ in ERRORS if sel else ():
+            a3.semilogy([r["ny"] for r in sel], [100 * abs(r[f"{key}_error"]) for r in sel],
+                        marker=marker, color=color, ls=LINES[scheme],
+                        label=f"{key.removeprefix('uy_')}, {scheme} {diagonal}")
+    for key, color, _ in ERRORS:
         value = limits.get(("edge", "right"), {}).get(key, (np.nan,))[0]
         if np.isfinite(value):
-            a3.axhline(100 * abs(value / PAPER[key] - 1), color=color, lw=0.8, ls="--")
+            a3.axhline(abs(percent(value, key)), color=color, lw=0.8, ls="--")
     a3.axhline(0.3, color="0.5", lw=0.6)
     a3.axhline(0.5, color="0.5", lw=0.6, ls="-.")
-    a3.set_xlabel("cells through the thickness n_y (n_x = 17.5 n_y)")
-    a3.set_ylabel("|error| against the paper [%]")
-    a3.set_title("dashed: edge-scheme mesh limit; grey: 0.3 %, 0.5 %")
+    a3.set(xlabel="cells through the thickness n_y (n_x = 17.5 n_y)",
+           ylabel="|error| against the paper [%]",
+           title="dashed: edge-scheme mesh limit; grey: 0.3 %, 0.5 %")
     a3.legend(fontsize=6)
     for ax in (a1, a2, a3):
         ax.grid(alpha=0.3, which="both")
@@ -197,22 +180,18 @@ def main(argv=None):
     for (scheme, diagonal), lim in limits.items():
         if np.isfinite(lim["frequency"][0]):
             text = ", ".join(f"{k} {1e3 * v if k != 'frequency' else v:.5g} "
-                             f"({100 * (v / PAPER[k] - 1):+.2f} %, p = {order:.2f})"
+                             f"({percent(v, k):+.2f} %, p = {order:.2f})"
                              for k, (v, order) in lim.items())
             print(f"mesh limit {scheme} {diagonal}: {text}")
-    long = extra["long"]
-    if long:
+    if long := extra["long"]:
         per = long["periods"]
-        amp = [e["uy_amplitude"] / PAPER["uy_amplitude"] - 1 for e in per]
-        freq = [e["frequency"] / PAPER["frequency"] - 1 for e in per]
+        amp, freq = ([percent(e[k], k) for e in per] for k in ("uy_amplitude", "frequency"))
+        tops, bottoms = ([1e3 * e[k] for e in per] for k in ("uy_max", "uy_min"))
         print(f"{LONG.scheme} {LONG.cells}, {LONG_DURATION:g} s, {len(per)} whole periods: "
-              f"amplitude {100 * min(amp):+.2f} … {100 * max(amp):+.2f} %, frequency "
-              f"{100 * min(freq):+.2f} … {100 * max(freq):+.2f} %; last period "
-              f"{100 * amp[-1]:+.2f} %, {100 * freq[-1]:+.2f} %; u_y at the tops "
-              f"{1e3 * min(e['uy_max'] for e in per):+.3f} … "
-              f"{1e3 * max(e['uy_max'] for e in per):+.3f} mm, at the bottoms "
-              f"{1e3 * min(e['uy_min'] for e in per):.3f} … "
-              f"{1e3 * max(e['uy_min'] for e in per):.3f} mm")
+              f"amplitude {min(amp):+.2f} … {max(amp):+.2f} %, frequency {min(freq):+.2f} … "
+              f"{max(freq):+.2f} %; last period {amp[-1]:+.2f} %, {freq[-1]:+.2f} %; u_y at the "
+              f"tops {min(tops):+.3f} … {max(tops):+.3f} mm, at the bottoms {min(bottoms):.3f} "
+              f"… {max(bottoms):.3f} mm")
     scene = scene_run(device, a.repeats)
     print(f"scenes/csm3.toml ({scene['scheme']}, {scene['triangles']} triangles, dt "
           f"{scene['dt']:.3e} s): amplitude {100 * scene['uy_amplitude_error']:+.2f} %, "
@@ -220,14 +199,12 @@ def main(argv=None):
           f"{100 * scene['uy_mean_error']:+.2f} %; stepping {scene['wall_s']:.2f} s (best of "
           f"{len(scene['walls'])}: {', '.join(f'{w:.2f}' for w in scene['walls'])}), setup "
           f"{scene['setup_s']:.2f} s")
-    out = a.out
-    out.mkdir(parents=True, exist_ok=True)
-    suffix = harness.device_tag(device)  # "" on the CPU, "_h100" on an H100
+    out, suffix = a.out, harness.device_tag(device)  # suffix "" on the CPU, "_h100" on an H100
     summary = [dict(scheme=s, diagonal=d, cells="limit", **{k: v for k, (v, _) in lim.items()},
                     **{f"{k}_order": o for k, (_, o) in lim.items()}, device=device)
                for (s, d), lim in limits.items()]
-    scene_row = {"scheme": scene["scheme"], "diagonal": "right", "cells": "scene",
-                 "device": device, **{k: scene[k] for k in COLUMNS if k in scene}}
+    scene_row = {"diagonal": "right", "device": device, **{k: scene[k] for k in COLUMNS
+                                                            if k in scene}}
     harness.write_csv(out / f"csm3{suffix}.csv", rows + summary + [scene_row],
                       COLUMNS + tuple(f"{k}_order" for k in QUANTITIES), device=device)
     if long:

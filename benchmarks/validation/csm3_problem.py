@@ -1,42 +1,19 @@
 """Turek & Hron's CSM3 benchmark: the problem, its mesh files, one run and the estimator.
 
 Problem (Turek & Hron 2006, "Proposal for numerical benchmarking of fluid-structure
-interaction", CSM3): the beam 0.35 m × 0.02 m whose left end is the arc of the cylinder of
-centre (0.2, 0.2) and radius 0.05 (clamped there: the mesh side ``arc``), free end at x = 0.6;
-compressible StVK, μ_s = 0.5e6 Pa, ν_s = 0.4 (E = 2μ(1 + ν) = 1.4e6 Pa, λ = 2μν/(1 − 2ν) =
-2e6 Pa: plane strain), ρ_s = 1000 kg/m³, gravity 2 m/s² downward, unit thickness, released from
-rest undeformed, no damping. Tip point A = (0.6, 0.2). The published answer (the paper's finest
-mesh and step): u_y(A) = −63.607 ± 65.160 mm, u_x(A) = −14.305 ± 14.305 mm (mean ± amplitude),
-frequency 1.0995 Hz.
+interaction", CSM3): the beam 0.35 m × 0.02 m clamped on the arc of the cylinder of centre
+(0.2, 0.2) and radius 0.05 (the mesh side ``arc``), free end at x = 0.6; compressible StVK,
+μ_s = 0.5e6 Pa, ν_s = 0.4 (E = 2μ(1 + ν) = 1.4e6 Pa, plane strain), ρ_s = 1000 kg/m³, gravity
+2 m/s² downward, released from rest, undamped. The paper's answer at the tip A = (0.6, 0.2):
+u_y = −63.607 ± 65.160 mm, u_x = −14.305 ± 14.305 mm (mean ± amplitude), 1.0995 Hz. Mesh:
+``scenes/meshes/make_csm3.py`` as a gmsh .msh in a temporary folder (``[mesh] path``).
 
-Mesh: ``warp_fvm/scenes/meshes/make_csm3.py`` (a mapped structured mesh whose left column lies
-on the arc), written as a gmsh .msh with physical groups into a temporary folder and read
-through ``[mesh] path``, as ``scenes/csm3.toml`` does.
-
-Estimator (``estimate``, by ``peaks.py``). The tip displacement is sampled every ``SAMPLE`` =
-1 ms of simulated time; each local extremum is refined by the parabola through it and its two
-neighbours. Released
-from rest, u_y swings between ≈ 0 (the start is a top of the swing) and its lowest point; the
-window is the ``periods`` whole periods between the first and the (periods + 1)-th minimum of
-u_y (t_1 < … < t_K, K = periods + 1), so a run stops one sample past t_K. Then
-
-    frequency f = (K − 1)/(t_K − t_1),
-    u_min = mean of the K minima,  u_max = mean of the K − 1 maxima between them,
-    mean = (u_max + u_min)/2,  amplitude = (u_max − u_min)/2,
-
-for u_y, and the same for u_x with its own extrema next to those of u_y (u_x is lowest when
-u_y is, so it has the same frequency). ``error`` = max(|A_y/A_ref − 1|, |f/f_ref − 1|): the
-quantities of the issue's target (amplitude within 0.3 %, frequency within 0.5 %); the means
-are reported beside it.
-
-Timing: ``wall_s`` is the stepping loop (graph replays, the probe read after each sample, a
-failure check every 0.1 s), the first sample (graph capture) included; ``setup_s`` is the scene,
-mesh file, critical step (power iteration) and the simulation's construction. Kernels compile
-once per process and scheme (``warm_up``), before anything is timed.
+Estimator (``estimate``): ``peaks.py``'s frequency, mean and amplitude of u_y over ``periods``
+whole periods between minima (and of u_x beside them), the tip sampled every ``SAMPLE`` = 1 ms;
+``error`` = max(|A_y/A_ref − 1|, |f/f_ref − 1|) (targets 0.3 %, 0.5 %). Timing: ``wall_s`` the
+stepping loop (graph capture and replays, probe reads, a failure check every 0.1 s), ``setup_s``
+the scene, mesh file, critical step and construction; kernels compile first (``warm_up``).
 """
-
-
-from __future__ import annotations
 
 import sys
 import tempfile
@@ -48,9 +25,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "warp_fvm" / "scenes" / "meshes"))  # make_csm3.py
-import make_csm3  # noqa: E402
-
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import make_csm3  # noqa: E402
 import peaks  # noqa: E402
 
 MU, POISSON, DENSITY, GRAVITY = 0.5e6, 0.4, 1000.0, 2.0  # Pa, -, kg/m³, m/s²
@@ -60,12 +36,12 @@ PAPER = {"uy_mean": -63.607e-3, "uy_amplitude": 65.160e-3, "ux_mean": -14.305e-3
 SAMPLE = 1e-3  # s between probe samples
 CHECK_EVERY = 0.1  # s between failure checks
 PERIOD_GUESS = 1.0 / PAPER["frequency"]  # s: how long to run (with margin) for K minima
+_MESH_DIR = Path(tempfile.mkdtemp(prefix="csm3_meshes_"))
 
 
 @dataclass(frozen=True)
 class Config:
-    """One CSM3 run: mesh nx × ny cells, strain scheme, integrator, precision, dt factor (of the
-    method's predicted critical step)."""
+    """One CSM3 run: nx × ny cells, strain scheme, integrator, precision, dt / critical step."""
 
     nx: int
     ny: int
@@ -78,9 +54,6 @@ class Config:
     @property
     def cells(self) -> str:
         return f"{self.nx}x{self.ny}"
-
-
-_MESH_DIR = Path(tempfile.mkdtemp(prefix="csm3_meshes_"))
 
 
 def mesh_file(nx: int, ny: int, diagonal: str = "right") -> Path:
@@ -96,20 +69,17 @@ def scene_dict(c: Config, dt: float = 1e-5, duration: float = 2.0) -> dict:
     return {"name": "csm3", "precision": c.precision,
             "mesh": {"path": str(mesh_file(c.nx, c.ny, c.diagonal))},
             "scheme": {"strain": c.scheme},
-            "material": {"model": "stvk", "young": YOUNG, "poisson": POISSON,
-                         "density": DENSITY, "plane": "strain"},
+            "material": {"model": "stvk", "young": YOUNG, "poisson": POISSON, "density": DENSITY,
+                         "plane": "strain"},
             "time": {"dt": dt, "duration": duration, "output_every": 10},
-            "integrator": {"method": c.method},
-            "gravity": {"acceleration": [0.0, -GRAVITY]},
+            "integrator": {"method": c.method}, "gravity": {"acceleration": [0.0, -GRAVITY]},
             "fixed": [{"side": "arc"}], "probe": {"point": list(make_csm3.TIP_POINT)}}
 
 
 def estimate(t: np.ndarray, ux: np.ndarray, uy: np.ndarray, periods: int = 1,
              first: int = 0) -> dict:
-    """The estimator of the module docstring (``peaks.swing`` on u_y, ``peaks.companion`` on
-    u_x): frequency [Hz], mean and amplitude of u_y and u_x [m] over ``periods`` whole periods
-    from the ``first`` minimum of u_y (0: the first after release); NaN if the history holds
-    too few minima."""
+    """``peaks.swing`` of u_y and ``peaks.companion`` of u_x [m] at times t [s]: frequency [Hz],
+    means and amplitudes [m] over ``periods`` periods from the ``first`` minimum (NaN: too few)."""
     y = peaks.swing(t, uy, periods=periods, first=first)
     x = peaks.companion(t, ux, y)
     return {"t_first": y.t_first, "t_last": y.t_last, "frequency": y.frequency,
@@ -135,13 +105,12 @@ def run(c: Config, device: str = "cpu", periods: int = 1, duration: float | None
     start = time.perf_counter()
     limit = critical_dt(scene_omega_max(parse_scene(scene_dict(c))), c.method)
     every = max(1, int(np.ceil(sample / (c.factor * limit) - 1e-9)))
-    dt = sample / every
     total = duration if duration is not None else (periods + 0.6) * PERIOD_GUESS * 1.05
-    sim = Simulation(parse_scene(scene_dict(c, dt, total)), device)
+    sim = Simulation(parse_scene(scene_dict(c, sample / every, total)), device)
     build = time.perf_counter() - start
     out = sample_tip(sim, every, total, periods if duration is None else None)
     out["setup_s"] += build
-    return {"config": c, "limit": limit, "dt_over_limit": dt / limit, **out}
+    return {"config": c, "limit": limit, "dt_over_limit": sample / every / limit, **out}
 
 
 def sample_tip(sim, every: int, total: float, periods: int | None = 1) -> dict:
@@ -149,7 +118,6 @@ def sample_tip(sim, every: int, total: float, periods: int | None = 1) -> dict:
     until ``periods`` + 1 minima of u_y (None: until ``total`` seconds); a failure check every
     ``CHECK_EVERY`` s. The history, the estimates, their errors and the timings [s]."""
     import warp as wp
-
     from warp_fvm import SimulationFailure
 
     start = time.perf_counter()
@@ -159,8 +127,7 @@ def sample_tip(sim, every: int, total: float, periods: int | None = 1) -> dict:
     check = max(1, int(round(CHECK_EVERY / (every * sim.dt))))
     t, u = np.zeros(samples + 1), np.zeros((samples + 1, 2))
     sim.check(sim.diagnostics())
-    failure, n = "", 0
-    setup = time.perf_counter() - start
+    failure, n, setup = "", 0, time.perf_counter() - start
     start = time.perf_counter()
     try:
         for n in range(1, samples + 1):
@@ -168,8 +135,11 @@ def sample_tip(sim, every: int, total: float, periods: int | None = 1) -> dict:
             t[n], u[n] = sim.time, sim.state.x[v:v + 1].numpy()[0] - X
             if n % check == 0:
                 sim.check(sim.diagnostics())
-            if periods is not None and n % 5 == 0 and _enough(t[:n + 1], u[:n + 1, 1], periods):
-                break
+            if periods is not None and n % 5 == 0 and t[n] >= periods * 0.9 * PERIOD_GUESS:
+                y = u[:n + 1, 1]  # enough once it holds periods + 1 minima of the swing
+                low = peaks.extrema(t[:n + 1], y, "min")[:, 1] < 0.5 * (y.max() + y.min())
+                if np.sum(low) > periods:
+                    break
         wp.synchronize_device(sim.device)
     except SimulationFailure as exc:
         failure = str(exc)[:120]
@@ -179,15 +149,6 @@ def sample_tip(sim, every: int, total: float, periods: int | None = 1) -> dict:
     return {"t": t, "ux": u[:, 0], "uy": u[:, 1], "dt": sim.dt, "steps": sim.step_count,
             "simulated": sim.time, "triangles": sim.model.triangle_count, "wall_s": wall,
             "setup_s": setup, "failure": failure, **est, **errors(est)}
-
-
-def _enough(t, uy, periods) -> bool:
-    """True once the history holds periods + 1 minima of the swing (and a sample past the
-    last)."""
-    if t[-1] < periods * 0.9 * PERIOD_GUESS:
-        return False
-    mn = peaks.extrema(t, uy, "min")
-    return int(np.sum(mn[:, 1] < 0.5 * (uy.max() + uy.min()))) >= periods + 1
 
 
 def warm_up(device: str, schemes=("edge", "triangle")) -> None:
