@@ -1,14 +1,12 @@
 """Precision study: energy drift and step cost of float32, mixed and float64 (docs/precision.md).
 
-Drift: the Turek–Hron CSM beam (0.35 m × 0.02 m, StVK, μ = 0.5 MPa, ν = 0.4, ρ = 1000 kg/m³,
-plane strain, g = 2 m/s², clamped on the left, 140 × 10 cells = 2800 triangles) released from
-rest, dt = 1e-5 s (a third of the critical step), at its published place (x 0.25…0.6 m) and moved
-by (1000 m, −500 m). Per precision (and mixed with a float64 force accumulator): the drift of the
-total energy K + U + G [J] against the largest K + U, the round-off heat the failure check
-predicts (``core/roundoff.py``), the final probe u_y [m] and whether the default checks pass.
-Cost: one explicit step [µs] (graph replay) of the 14 × 4 cantilever and of larger rectangles.
-Writes ``<out>_drift.csv``, ``<out>_cost_<device>.csv`` and ``<out>_drift.png``, and prints both
-tables. ``--quick``: 0.3 s of beam time and small meshes (a smoke test).
+Drift: the CSM beam (0.35 m × 0.02 m, StVK, μ = 0.5 MPa, ν = 0.4, ρ = 1000 kg/m³, plane strain,
+g = 2 m/s², clamped on the left, 140 × 10 cells) from rest, dt = 1e-5 s (a third of the critical
+step), in place (x 0.25…0.6 m) and moved by (1000 m, −500 m). Per precision (and mixed with a
+float64 force accumulator): the drift of K + U + G [J] against the largest K + U, the round-off
+heat the failure check predicts (``core/roundoff.py``), the final probe u_y [m] and the checks.
+Cost: one explicit step [µs] (graph replay) of the 14 × 4 cantilever and larger rectangles.
+Writes ``<out>_drift.csv``, ``<out>_cost_<device>.csv``, ``<out>_drift.png``; prints both tables.
 """
 
 import dataclasses
@@ -16,8 +14,11 @@ import time
 from pathlib import Path
 
 import numpy as np
+import warp as wp
 
 import harness
+from warp_fvm import Simulation, SimulationFailure, load_scene, parse_scene
+from warp_fvm.core.precision import PRECISIONS as NAMED, Precision
 
 PRECISIONS = ("float32", "mixed", "mixed_acc64", "float64")
 OFFSETS = ((0.0, 0.0), (1000.0, -500.0))
@@ -26,45 +27,32 @@ DRIFT = harness.Table(("precision", -12, ""), ("offset", 14, ""), ("steps", 7, "
                       ("drift/maxKU", 11, ".3e"), ("predicted", 10, ".3e"),
                       ("probe uy", 11, ".5g"), ("check", -1, ""))
 DRIFT_KEYS = ("steps", "max_k_plus_u", "drift", "relative_drift", "predicted_heat", "probe_uy",
-              "check")  # of the DRIFT columns after precision and offset
-
-
-def precision_object(name: str):
-    """The precision of a row: the three named ones, or mixed with a float64 accumulator."""
-    import warp as wp
-    from warp_fvm.core.precision import PRECISIONS as NAMED, Precision
-
-    if name == "mixed_acc64":
-        return Precision("mixed_acc64", wp.float64, wp.float32, accumulate=wp.float64)
-    return NAMED[name]
+              "check")  # the DRIFT columns after precision and offset
 
 
 def beam_scene(offset, duration: float, cells=(140, 10)) -> dict:
     """The CSM beam (module docstring) moved by ``offset`` [m], ``duration`` [s] long."""
     return {"name": "csm_beam",
-            "mesh": {"shape": "rectangle", "length": 0.35, "height": 0.02,
-                     "origin": [0.25 + offset[0], 0.19 + offset[1]], "cells": list(cells),
-                     "diagonal": "alternate"},
+            "mesh": {"shape": "rectangle", "length": 0.35, "height": 0.02, "diagonal": "alternate",
+                     "origin": [0.25 + offset[0], 0.19 + offset[1]], "cells": list(cells)},
             "material": {"young": 1.4e6, "poisson": 0.4, "density": 1000.0},
             "time": {"dt": 1e-5, "duration": duration, "output_every": 1000},
             "gravity": {"acceleration": [0.0, -2.0]}, "fixed": [{"side": "left"}],
             "probe": {"point": [0.6 + offset[0], 0.2 + offset[1]]}}
 
 
-def simulation(scene, precision, device):
-    """A Simulation of ``scene`` built with an explicit precision object."""
-    from warp_fvm import Simulation
-
+def simulation(scene, name: str, device):
+    """``scene``'s Simulation in precision ``name`` (``mixed_acc64``: float64 accumulator)."""
+    precision = (Precision("mixed_acc64", wp.float64, wp.float32, accumulate=wp.float64)
+                 if name == "mixed_acc64" else NAMED[name])
     return Simulation(dataclasses.replace(scene, precision=precision), device)
 
 
 def drift_row(name: str, offset, duration: float, device: str, cells) -> dict:
-    """One drift run: the energies [J] and the rest of the module docstring, the wall time [s],
-    and for the plot the change of the total energy at each output frame at ``times`` [s]."""
-    from warp_fvm import SimulationFailure, parse_scene
-
+    """One drift run (module docstring; energies [J], u_y [m], wall time [s]) with, for the plot,
+    the change of the total energy ``series`` [J] at each output frame's ``times`` [s]."""
     scene = parse_scene(beam_scene(offset, duration, cells))
-    sim = simulation(scene, precision_object(name), device)
+    sim = simulation(scene, name, device)
     frames, failure = [sim.diagnostics()], ""
     start = time.perf_counter()
     try:
@@ -75,24 +63,21 @@ def drift_row(name: str, offset, duration: float, device: str, cells) -> dict:
     except SimulationFailure as exc:
         failure = str(exc)[:80]
     wall = time.perf_counter() - start
-    total = np.array([f.total for f in frames])
-    series, steps = total - total[0], frames[-1].step
-    mech = max(f.kinetic + f.elastic for f in frames)
-    return {"precision": name, "offset_x": offset[0], "offset_y": offset[1], "steps": steps,
+    series = np.array([f.total for f in frames])
+    series, mech, last = series - series[0], max(f.kinetic + f.elastic for f in frames), frames[-1]
+    return {"precision": name, "offset_x": offset[0], "offset_y": offset[1], "steps": last.step,
             "max_k_plus_u": mech, "drift": series[-1], "max_excess": float(np.max(series)),
             "relative_drift": series[-1] / mech,
-            "predicted_heat": steps * float(sim.round_off.heat_per_step[0]),
-            "probe_uy": frames[-1].probe_uy, "check": failure or "pass", "wall_s": wall,
+            "predicted_heat": last.step * float(sim.round_off.heat_per_step[0]),
+            "probe_uy": last.probe_uy, "check": failure or "pass", "wall_s": wall,
             "series": series, "times": np.array([f.time for f in frames])}
 
 
 def step_cost(name: str, cells, device: str, min_time: float) -> float:
     """Best time of one explicit step [µs] by graph replay of 100-step batches."""
-    from warp_fvm import load_scene
-
     scene = load_scene("cantilever_traction", [f"mesh.cells={list(cells)}", "time.dt=1e-7",
                                                "time.duration=1.0"])
-    sim = simulation(scene, precision_object(name), device)
+    sim = simulation(scene, name, device)
     batch = harness.synced(lambda: sim.step(100), sim.device)  # the warm-up call captures
     return 1e6 * harness.time_batch(batch, 1, min_seconds=min_time, best=True) / 100
 
@@ -127,8 +112,8 @@ def main(argv=None) -> None:
         for r in rows:
             print(DRIFT.row(r["precision"], str((r["offset_x"], r["offset_y"])),
                             *(r[k] for k in DRIFT_KEYS)))
-        harness.write_csv(out("_drift.csv"), rows, [k for k in rows[0] if k not in
-                                                     ("series", "times")], device=device)
+        columns = [k for k in rows[0] if k not in ("series", "times")]  # those for the plot
+        harness.write_csv(out("_drift.csv"), rows, columns, device=device)
         plot(out("_drift.png"), rows)
     sizes = a.sizes or "14x4,200x50" + ("" if a.quick or device.is_cpu else ",708x708,1000x1000")
     cost = []
@@ -137,10 +122,9 @@ def main(argv=None) -> None:
               for n in PRECISIONS}
         cost.append({"cells": label, "triangles": 2 * nx * ny, **us,
                      "mixed_over_float32": us["mixed_us"] / us["float32_us"]})
-    print(f"\nstep cost [µs] on {device.name if device.is_cuda else 'cpu'}")
     table = harness.Table(("cells", 10, ""), ("triangles", 10, "d"),
                           *((n, 12, ".2f") for n in PRECISIONS), (" mixed/float32", -1, ""))
-    print(table.header())
+    print(f"\nstep cost [µs] on {device.name if device.is_cuda else 'cpu'}\n{table.header()}")
     for r in cost:
         print(table.row(*list(r.values())[:-1], f" {r['mixed_over_float32']:.2f}"))
     harness.write_csv(out(f"_cost_{'cpu' if device.is_cpu else 'cuda'}.csv"), cost, device=device)

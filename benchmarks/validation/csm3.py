@@ -1,18 +1,11 @@
-"""Turek & Hron's CSM3 benchmark for both strain schemes over refined meshes, the window of
-the estimator over a 10 s run, and the shipped scene timed (problem, estimator and timing:
-``csm3_problem.py``).
+"""Turek & Hron's CSM3 benchmark (``csm3_problem.py``): both strain schemes over refined meshes,
+the estimator on each whole period of a 10 s run, and the shipped scene timed.
 
-Series: each scheme on the right-diagonal meshes 70 × 4, 140 × 8, 280 × 16 (square 5, 2.5,
-1.25 mm cells; triangles also 560 × 32: they approach the limit slowly) and on the alternate
-diagonals 70 × 4, 140 × 8; symplectic Euler at 0.9 × its critical step, mixed precision. A
-series' mesh limit is the Richardson extrapolation of its three finest meshes with the observed
-order (``limit``). The window study applies the estimator to each whole period of 10 s of the
-edge scheme on 140 × 8. Last, ``scenes/csm3.toml`` as shipped is run three times (best
-stepping wall time).
-
-Writes OUT/csm3.csv (every mesh row, the limits and the scene), OUT/csm3_periods.csv (each
-whole period of the 10 s run) and OUT/csm3.png, and prints the table; on a GPU
-OUT/csm3_<gpu>.csv and .png (``csm3_h100`` on an H100).
+``SERIES``: symplectic Euler at 0.9 × its critical step, mixed precision, 70 × 4 to 560 × 32 cells
+(5 to 0.625 mm squares); a series' mesh limit is the Richardson extrapolation of its three finest
+(``limit``). ``LONG``: the window study. Last, ``scenes/csm3.toml`` as shipped, best of three.
+Writes OUT/csm3.csv (every mesh, the limits, the scene), OUT/csm3_periods.csv (each whole period
+of the 10 s run) and OUT/csm3.png (on a GPU csm3_<gpu>: csm3_h100 on an H100), prints the table.
 """
 
 import itertools
@@ -27,14 +20,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import harness  # noqa: E402
 from csm3_problem import (PAPER, ROOT, SAMPLE, Config, estimate, run, sample_tip,  # noqa: E402
                           warm_up)
+from warp_fvm import Simulation, load_scene  # noqa: E402
 
-SERIES = [("edge", "right", ((70, 4), (140, 8), (280, 16))),
-          ("triangle", "right", ((70, 4), (140, 8), (280, 16), (560, 32))),
-          ("edge", "alternate", ((70, 4), (140, 8))),
-          ("triangle", "alternate", ((70, 4), (140, 8)))]
-QUICK_SERIES = [("edge", "right", ((70, 4), (140, 8))), ("triangle", "right", ((70, 4),))]
-MARKERS = {("edge", "right"): "o", ("triangle", "right"): "s", ("edge", "alternate"): "^",
-           ("triangle", "alternate"): "v"}  # of each series in the plot
+MESHES = ((70, 4), (140, 8), (280, 16), (560, 32))  # nx × ny, halving the cells each time
+SERIES = [("edge", "right", MESHES[:3]), ("triangle", "right", MESHES),  # triangles: slower
+          ("edge", "alternate", MESHES[:2]), ("triangle", "alternate", MESHES[:2])]
+QUICK_SERIES = [("edge", "right", MESHES[:2]), ("triangle", "right", MESHES[:1])]
+MARKERS = dict(zip([series[:2] for series in SERIES], "os^v"))  # of each series in the plot
 LINES = {"edge": "-", "triangle": ":"}  # line style of each scheme in the plot
 ERRORS = (("uy_amplitude", "C3", "o-"), ("frequency", "C2", "s-"))  # key, colour, style
 LONG = Config(140, 8, "edge")  # the 10 s run of the window study
@@ -46,8 +38,6 @@ COLUMNS = ("scheme", "diagonal", "cells", "nx", "ny", "triangles", "method", "pr
            "dt", "dt_over_limit", "steps", "simulated", *PERIOD_COLUMNS[2:], "frequency_error",
            "uy_amplitude_error", "uy_mean_error", "ux_mean_error", "ux_amplitude_error", "error",
            "wall_s", "setup_s", "device", "failure")
-HEADER = (f"{'scheme':8} {'diagonal':9} {'cells':>7} {'tri':>6} {'dt [s]':>9} {'steps':>7} "
-          f"{'u_y mean ± amplitude [mm]':>36} {'f [Hz]':>16} {'u_x [mm]':>17} {'wall':>8}")
 
 
 def percent(value: float, key: str) -> float:
@@ -56,9 +46,8 @@ def percent(value: float, key: str) -> float:
 
 
 def limit(rows: list[dict], key: str) -> tuple[float, float]:
-    """(limit, observed order) of ``key`` over the last three meshes of a series refined by 2:
-    p = log₂ |d₁/d₂|, u∞ = u₃ + (u₃ − u₂)/(2^p − 1); p = 2 assumed outside [1, 4] (NaN with
-    fewer than three meshes)."""
+    """(limit, observed order p) of ``key`` over the last three meshes refined by 2: p = log₂
+    |d₁/d₂|, u∞ = u₃ + (u₃ − u₂)/(2^p − 1), p = 2 assumed outside [1, 4] (NaN: < 3 meshes)."""
     if len(rows) < 3:
         return float("nan"), float("nan")
     a, b, c = (r[key] for r in rows[-3:])
@@ -68,18 +57,23 @@ def limit(rows: list[dict], key: str) -> tuple[float, float]:
 
 
 def study(device: str, quick: bool = False, log=print) -> tuple[list[dict], dict, dict]:
-    """CSV rows of every mesh of every series, the limits per series and the long run."""
+    """CSV rows of every mesh of every series (logged as a table), their limits, the long run."""
     warm_up(device)
+    log(f"{'scheme':8} {'diagonal':9} {'cells':>7} {'tri':>6} {'dt [s]':>9} {'steps':>7} "
+        f"{'u_y mean ± amplitude [mm]':>36} {'f [Hz]':>16} {'u_x [mm]':>17} {'wall':>8}")
     rows, limits, results = [], {}, {}
     for scheme, diagonal, meshes in (QUICK_SERIES if quick else SERIES):
         sel = []
         for nx, ny in meshes:
             c = Config(nx, ny, scheme, diagonal=diagonal)
             r = results[scheme, diagonal, nx, ny] = run(c, device)
-            sel.append({"scheme": scheme, "diagonal": diagonal, "cells": c.cells, "nx": nx,
-                        "ny": ny, "method": c.method, "precision": c.precision,
-                        "device": device, **{k: r[k] for k in COLUMNS if k in r}})
-            log(table_line(sel[-1]))
+            sel.append({"device": device, **{k: getattr(c, k) for k in COLUMNS if hasattr(c, k)},
+                        **{k: r[k] for k in COLUMNS if k in r}})
+            log(f"{scheme:8} {diagonal:9} {c.cells:>7} {r['triangles']:6d} {r['dt']:9.3e} "
+                f"{r['steps']:7d} {1e3 * r['uy_mean']:8.3f} ± {1e3 * r['uy_amplitude']:7.3f} "
+                f"({100 * r['uy_amplitude_error']:+6.2f}%) {r['frequency']:7.4f} "
+                f"({100 * r['frequency_error']:+6.2f}%) {1e3 * r['ux_mean']:8.3f} ± "
+                f"{1e3 * r['ux_amplitude']:6.3f} {r['wall_s']:6.2f} s {r['failure']}")
         rows += sel
         limits[scheme, diagonal] = {k: limit(sel, k) for k in QUANTITIES}
     long = None
@@ -91,21 +85,9 @@ def study(device: str, quick: bool = False, log=print) -> tuple[list[dict], dict
     return rows, limits, {"results": results, "long": long}
 
 
-def table_line(r: dict) -> str:
-    return (f"{r['scheme']:8} {r['diagonal']:9} {r['cells']:>7} {r['triangles']:6d} "
-            f"{r['dt']:9.3e} {r['steps']:7d} {1e3 * r['uy_mean']:8.3f} ± "
-            f"{1e3 * r['uy_amplitude']:7.3f} ({100 * r['uy_amplitude_error']:+6.2f}%) "
-            f"{r['frequency']:7.4f} ({100 * r['frequency_error']:+6.2f}%) "
-            f"{1e3 * r['ux_mean']:8.3f} ± {1e3 * r['ux_amplitude']:6.3f} "
-            f"{r['wall_s']:6.2f} s {r['failure']}")
-
-
 def scene_run(device: str, repeats: int = 3) -> dict:
-    """The shipped ``scenes/csm3.toml`` (its own mesh file, scheme and step) sampled every
-    ``SAMPLE`` s as ``run`` does, ``repeats`` times: the estimates and timings [s] of the run
-    of the best stepping wall time (its setup: scene, mesh file, model) and every wall time."""
-    from warp_fvm import Simulation, load_scene
-
+    """``scenes/csm3.toml`` as shipped, sampled as ``run`` does, ``repeats`` times: the run of the
+    best stepping wall time [s] (its estimates and setup: scene, mesh file, model), all walls."""
     runs = []
     for _ in range(repeats):
         start = time.perf_counter()
@@ -113,14 +95,12 @@ def scene_run(device: str, repeats: int = 3) -> dict:
         setup = time.perf_counter() - start
         runs.append(sample_tip(sim, max(1, int(round(SAMPLE / sim.dt))), sim.scene.time.duration))
         runs[-1]["setup_s"] += setup
-    best = min(runs, key=lambda r: r["wall_s"])
-    return {**best, "walls": [r["wall_s"] for r in runs], "scheme": sim.model.scheme,
-            "cells": "scene"}
+    return {**min(runs, key=lambda r: r["wall_s"]), "walls": [r["wall_s"] for r in runs],
+            "scheme": sim.model.scheme, "cells": "scene"}
 
 
 def plot(rows, limits, extra, path: Path) -> None:
-    """Tip histories of the first period, the 10 s run with its per-period errors, and the
-    errors against the paper over the meshes."""
+    """u_y(A) of the first period, the 10 s run with its per-period errors, errors over meshes."""
     fig, (a1, a2, a3) = harness.figure(1, 3, figsize=(16, 4.6))
     for (scheme, diagonal, nx, ny), r in extra["results"].items():
         if diagonal == "right":
@@ -146,13 +126,12 @@ def plot(rows, limits, extra, path: Path) -> None:
         a2.legend(fontsize=7, loc="lower left")
     for (scheme, diagonal), marker in MARKERS.items():
         sel = [r for r in rows if (r["scheme"], r["diagonal"]) == (scheme, diagonal)]
-        for key, color, _ in ERRORS if sel else ():
+        for key, color, _ in ERRORS if sel else ():  # nothing for a series not run
             a3.semilogy([r["ny"] for r in sel], [100 * abs(r[f"{key}_error"]) for r in sel],
                         marker=marker, color=color, ls=LINES[scheme],
                         label=f"{key.removeprefix('uy_')}, {scheme} {diagonal}")
-    for key, color, _ in ERRORS:
-        value = limits.get(("edge", "right"), {}).get(key, (np.nan,))[0]
-        if np.isfinite(value):
+    for key, color, _ in ERRORS:  # the edge scheme's mesh limit
+        if np.isfinite(value := limits["edge", "right"][key][0]):
             a3.axhline(abs(percent(value, key)), color=color, lw=0.8, ls="--")
     a3.axhline(0.3, color="0.5", lw=0.6)
     a3.axhline(0.5, color="0.5", lw=0.6, ls="-.")
@@ -175,7 +154,6 @@ def main(argv=None):
     print(f"CSM3 on {device}: paper u_y = {1e3 * PAPER['uy_mean']:.3f} ± "
           f"{1e3 * PAPER['uy_amplitude']:.3f} mm, u_x = {1e3 * PAPER['ux_mean']:.3f} ± "
           f"{1e3 * PAPER['ux_amplitude']:.3f} mm, {PAPER['frequency']} Hz")
-    print(HEADER)
     rows, limits, extra = study(device, a.quick)
     for (scheme, diagonal), lim in limits.items():
         if np.isfinite(lim["frequency"][0]):
@@ -203,9 +181,8 @@ def main(argv=None):
     summary = [dict(scheme=s, diagonal=d, cells="limit", **{k: v for k, (v, _) in lim.items()},
                     **{f"{k}_order": o for k, (_, o) in lim.items()}, device=device)
                for (s, d), lim in limits.items()]
-    scene_row = {"diagonal": "right", "device": device, **{k: scene[k] for k in COLUMNS
-                                                            if k in scene}}
-    harness.write_csv(out / f"csm3{suffix}.csv", rows + summary + [scene_row],
+    harness.write_csv(out / f"csm3{suffix}.csv",
+                      rows + summary + [{**scene, "diagonal": "right", "device": device}],
                       COLUMNS + tuple(f"{k}_order" for k in QUANTITIES), device=device)
     if long:
         harness.write_csv(out / f"csm3_periods{suffix}.csv",

@@ -1,18 +1,14 @@
-"""Turek & Hron's CSM3 benchmark: the problem, its mesh files, one run and the estimator.
+"""Turek & Hron's CSM3 benchmark: the problem, its mesh files, one run and the estimator (the
+derivations: docs/validation.md, section 6).
 
-Problem (Turek & Hron 2006, "Proposal for numerical benchmarking of fluid-structure
-interaction", CSM3): the beam 0.35 m × 0.02 m clamped on the arc of the cylinder of centre
-(0.2, 0.2) and radius 0.05 (the mesh side ``arc``), free end at x = 0.6; compressible StVK,
-μ_s = 0.5e6 Pa, ν_s = 0.4 (E = 2μ(1 + ν) = 1.4e6 Pa, plane strain), ρ_s = 1000 kg/m³, gravity
-2 m/s² downward, released from rest, undamped. The paper's answer at the tip A = (0.6, 0.2):
-u_y = −63.607 ± 65.160 mm, u_x = −14.305 ± 14.305 mm (mean ± amplitude), 1.0995 Hz. Mesh:
-``scenes/meshes/make_csm3.py`` as a gmsh .msh in a temporary folder (``[mesh] path``).
-
-Estimator (``estimate``): ``peaks.py``'s frequency, mean and amplitude of u_y over ``periods``
-whole periods between minima (and of u_x beside them), the tip sampled every ``SAMPLE`` = 1 ms;
-``error`` = max(|A_y/A_ref − 1|, |f/f_ref − 1|) (targets 0.3 %, 0.5 %). Timing: ``wall_s`` the
-stepping loop (graph capture and replays, probe reads, a failure check every 0.1 s), ``setup_s``
-the scene, mesh file, critical step and construction; kernels compile first (``warm_up``).
+The beam 0.35 m × 0.02 m clamped on the arc of the cylinder of centre (0.2, 0.2), radius 0.05
+(mesh side ``arc``; ``scenes/meshes/make_csm3.py`` writes the .msh into a temporary folder), StVK
+in plane strain under gravity, released from rest, undamped (constants and ``PAPER`` below: the
+published tip A = (0.6, 0.2) mean ± amplitude and frequency). Estimator: ``peaks.py`` on the tip
+sampled every ``SAMPLE`` s over ``periods`` whole periods between minima of u_y; ``error`` =
+max(|A_y/A_ref − 1|, |f/f_ref − 1|) (targets 0.3 %, 0.5 %). Timing: ``wall_s`` the stepping loop
+(graph capture and replays, probe reads, failure checks), ``setup_s`` the scene, mesh file,
+critical step and construction; ``warm_up`` compiles the kernels before anything is timed.
 """
 
 import sys
@@ -22,6 +18,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import warp as wp
+
+from warp_fvm import Simulation, SimulationFailure, parse_scene
+from warp_fvm.core.stability import critical_dt
+from warp_fvm.io.scene_build import scene_omega_max
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "warp_fvm" / "scenes" / "meshes"))  # make_csm3.py
@@ -98,10 +99,6 @@ def run(c: Config, device: str = "cpu", periods: int = 1, duration: float | None
         sample: float = SAMPLE) -> dict:
     """Run configuration c from rest until ``periods`` + 1 minima of u_y (or for ``duration`` s)
     and return the history (t, ux, uy [m]), the estimates, their errors and the timings [s]."""
-    from warp_fvm import Simulation, parse_scene
-    from warp_fvm.core.stability import critical_dt
-    from warp_fvm.io.scene_build import scene_omega_max
-
     start = time.perf_counter()
     limit = critical_dt(scene_omega_max(parse_scene(scene_dict(c))), c.method)
     every = max(1, int(np.ceil(sample / (c.factor * limit) - 1e-9)))
@@ -114,12 +111,8 @@ def run(c: Config, device: str = "cpu", periods: int = 1, duration: float | None
 
 
 def sample_tip(sim, every: int, total: float, periods: int | None = 1) -> dict:
-    """Step ``sim`` in batches of ``every`` steps, reading the tip displacement after each,
-    until ``periods`` + 1 minima of u_y (None: until ``total`` seconds); a failure check every
-    ``CHECK_EVERY`` s. The history, the estimates, their errors and the timings [s]."""
-    import warp as wp
-    from warp_fvm import SimulationFailure
-
+    """Step ``sim`` by ``every`` steps per tip sample (a failure check every ``CHECK_EVERY`` s)
+    until ``periods`` + 1 minima of u_y (None: ``total`` s): history, estimates, errors, timings."""
     start = time.perf_counter()
     v = sim.probes[0].vertices[0]
     X = sim.model.rest[v]
