@@ -1,14 +1,13 @@
-"""Turek & Hron's CSM3 benchmark: the problem, its mesh files, one run and the estimator (the
-derivations: docs/validation.md, section 6).
+"""Turek & Hron's CSM3 benchmark: the problem, its mesh files, one run and the estimator
+(derived in docs/validation.md, section 6).
 
-The beam 0.35 m × 0.02 m clamped on the arc of the cylinder of centre (0.2, 0.2), radius 0.05
-(mesh side ``arc``; ``scenes/meshes/make_csm3.py`` writes the .msh into a temporary folder), StVK
-in plane strain under gravity, released from rest, undamped (constants and ``PAPER`` below: the
-published tip A = (0.6, 0.2) mean ± amplitude and frequency). Estimator: ``peaks.py`` on the tip
-sampled every ``SAMPLE`` s over ``periods`` whole periods between minima of u_y; ``error`` =
-max(|A_y/A_ref − 1|, |f/f_ref − 1|) (targets 0.3 %, 0.5 %). Timing: ``wall_s`` the stepping loop
-(graph capture and replays, probe reads, failure checks), ``setup_s`` the scene, mesh file,
-critical step and construction; ``warm_up`` compiles the kernels before anything is timed.
+The beam clamped on the cylinder's arc (mesh side ``arc``; ``scenes/meshes/make_csm3.py`` writes
+the .msh into a temporary folder), StVK in plane strain under gravity from rest, undamped (the
+constants below; ``PAPER``: the published tip A mean ± amplitude and frequency). ``estimate``:
+``peaks.py`` over ``periods`` whole periods between minima of u_y, sampled every ``SAMPLE``;
+``error`` = max(|A_y/A_ref − 1|, |f/f_ref − 1|) (targets 0.3 %, 0.5 %). ``wall_s``: the stepping
+loop (graph capture and replays, probe reads, failure checks); ``setup_s``: scene, mesh file,
+critical step, construction.
 """
 
 import sys
