@@ -64,7 +64,8 @@ def drift_row(name: str, offset, duration: float, device: str, cells) -> dict:
         failure = str(exc)[:80]
     wall = time.perf_counter() - start
     series = np.array([f.total for f in frames])
-    series, mech, last = series - series[0], max(f.kinetic + f.elastic for f in frames), frames[-1]
+    series, last = series - series[0], frames[-1]
+    mech = max(f.kinetic + f.elastic for f in frames)
     return {"precision": name, "offset_x": offset[0], "offset_y": offset[1], "steps": last.step,
             "max_k_plus_u": mech, "drift": series[-1], "max_excess": float(np.max(series)),
             "relative_drift": series[-1] / mech,

@@ -22,8 +22,8 @@ from csm3_problem import (PAPER, ROOT, SAMPLE, Config, estimate, run, sample_tip
                           warm_up)
 from warp_fvm import Simulation, load_scene  # noqa: E402
 
-MESHES = ((70, 4), (140, 8), (280, 16), (560, 32))  # nx × ny, halving the cells each time
-SERIES = [("edge", "right", MESHES[:3]), ("triangle", "right", MESHES),  # triangles: slower
+MESHES = ((70, 4), (140, 8), (280, 16), (560, 32))  # nx × ny, the cell size halved each time
+SERIES = [("edge", "right", MESHES[:3]), ("triangle", "right", MESHES),  # slower to converge
           ("edge", "alternate", MESHES[:2]), ("triangle", "alternate", MESHES[:2])]
 QUICK_SERIES = [("edge", "right", MESHES[:2]), ("triangle", "right", MESHES[:1])]
 MARKERS = dict(zip([series[:2] for series in SERIES], "os^v"))  # of each series in the plot

@@ -102,11 +102,12 @@ def run(c: Config, device: str = "cpu", periods: int = 1, duration: float | None
     limit = critical_dt(scene_omega_max(parse_scene(scene_dict(c))), c.method)
     every = max(1, int(np.ceil(sample / (c.factor * limit) - 1e-9)))
     total = duration if duration is not None else (periods + 0.6) * PERIOD_GUESS * 1.05
-    sim = Simulation(parse_scene(scene_dict(c, sample / every, total)), device)
+    dt = sample / every
+    sim = Simulation(parse_scene(scene_dict(c, dt, total)), device)
     build = time.perf_counter() - start
     out = sample_tip(sim, every, total, periods if duration is None else None)
     out["setup_s"] += build
-    return {"config": c, "limit": limit, "dt_over_limit": sample / every / limit, **out}
+    return {"config": c, "limit": limit, "dt_over_limit": dt / limit, **out}
 
 
 def sample_tip(sim, every: int, total: float, periods: int | None = 1) -> dict:
