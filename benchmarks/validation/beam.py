@@ -17,39 +17,28 @@ diagonals, n_x = 20 n_y; each mesh limit: Richardson in 1/n_y² over the three f
 meshes. Writes ``beam.csv`` and ``beam.png`` into --out and prints the table.
 """
 
-from __future__ import annotations
-
 import functools
+import itertools
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from warp_fvm.core.stability import critical_dt
-from warp_fvm.io.scene_build import scene_omega_max
 from warp_fvm import OutputOptions, RunControl, Simulation, parse_scene, quiet, run_scene
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/, for harness.py
 import harness  # noqa: E402
+from convergence import critical_step  # noqa: E402
 
 LENGTH, HEIGHT, YOUNG, POISSON, DENSITY, TRACTION = 10.0, 0.5, 1.0e5, 0.3, 100.0, -1.0
 KAPPA, BETA1 = 5.0 / 6.0, 1.875104068711961
-MESHES = {"triangle": [("alternate", 80, 4), ("alternate", 160, 8), ("alternate", 200, 10),
-                       ("alternate", 240, 12), ("alternate", 320, 16), ("alternate", 400, 20),
-                       ("right", 80, 4), ("right", 160, 8), ("right", 240, 12)],
-          "edge": [("alternate", 80, 4), ("alternate", 160, 8), ("alternate", 240, 12),
-                   ("right", 80, 4), ("right", 160, 8), ("right", 240, 12)]}
-QUICK = {"triangle": [("alternate", 80, 4), ("alternate", 160, 8), ("right", 160, 8)],
-         "edge": [("alternate", 80, 4), ("right", 80, 4)]}
-MODELS = ("linear", "stvk")
-SCHEMES = ("triangle", "edge")
-
-
-def section():
-    """E', G, I, A, P of the beam (plane strain, unit thickness)."""
-    e_plane, shear = YOUNG / (1.0 - POISSON**2), YOUNG / (2.0 * (1.0 + POISSON))
-    return e_plane, shear, HEIGHT**3 / 12.0, HEIGHT, abs(TRACTION) * HEIGHT
+E_PLANE, SHEAR = YOUNG / (1.0 - POISSON**2), YOUNG / (2.0 * (1.0 + POISSON))  # E', G [Pa]
+INERTIA, AREA, LOAD = HEIGHT**3 / 12.0, HEIGHT, abs(TRACTION) * HEIGHT  # per unit thickness
+MODELS, SCHEMES, DIAGONALS = ("linear", "stvk"), ("triangle", "edge"), ("alternate", "right")
+# scheme: (n_y of the alternate meshes, n_y of the right ones), n_x = 20 n_y
+MESHES = {"triangle": ((4, 8, 10, 12, 16, 20), (4, 8, 12)), "edge": ((4, 8, 12), (4, 8, 12))}
+QUICK = {"triangle": ((4, 8), (8,)), "edge": ((4,), (4,))}
 
 
 def mode_ratio() -> float:
@@ -64,11 +53,10 @@ def mode_ratio() -> float:
 
 def theory() -> dict:
     """Deflections [m] and frequencies [Hz] of the formulas in the module docstring."""
-    e, g, i, a, p = section()
+    e, g, i, a, p = E_PLANE, SHEAR, INERTIA, AREA, LOAD
     d_a = p * LENGTH**3 / (3 * e * i)
     f_eb = BETA1**2 / (2 * np.pi) * np.sqrt(e * i / (DENSITY * a * LENGTH**4))
-    r2 = i / a / LENGTH**2
-    f_t = f_eb * (1 - 0.5 * r2 * mode_ratio() * (1 + e / (KAPPA * g)))
+    f_t = f_eb * (1 - 0.5 * (i / a / LENGTH**2) * mode_ratio() * (1 + e / (KAPPA * g)))
     return {"delta_eb": d_a, "delta_t": d_a + p * LENGTH / (KAPPA * g * a),
             "delta_b": d_a + 1.5 * p * LENGTH / (g * a), "f_eb": f_eb, "f_t": f_t}
 
@@ -76,33 +64,31 @@ def theory() -> dict:
 def timoshenko_fe_frequency(n: int = 400) -> float:
     """First frequency [Hz] of a 1D Timoshenko cantilever (E', κ = 5/6, rotary inertia): linear
     elements with one-point shear integration, consistent mass; converges to f_T's exact value."""
-    e, g, i, a, _ = section()
     le, dofs = LENGTH / n, 2 * (n + 1)  # (w, θ) per node
     K, M = np.zeros((dofs, dofs)), np.zeros((dofs, dofs))
     B = np.array([-1 / le, -0.5, 1 / le, -0.5])  # shear strain γ = w' − θ at the midpoint
-    kb = e * i / le * np.outer([0, 1, 0, -1], [0, 1, 0, -1])
+    kb = E_PLANE * INERTIA / le * np.outer([0, 1, 0, -1], [0, 1, 0, -1])
     m1 = le / 6 * np.array([[2.0, 1.0], [1.0, 2.0]])
     for el in range(n):
         idx = np.arange(2 * el, 2 * el + 4)
-        K[np.ix_(idx, idx)] += kb + KAPPA * g * a * le * np.outer(B, B)
-        M[np.ix_(idx[::2], idx[::2])] += DENSITY * a * m1
-        M[np.ix_(idx[1::2], idx[1::2])] += DENSITY * i * m1
-    K, M = K[2:, 2:], M[2:, 2:]  # clamp node 0
-    Li = np.linalg.inv(np.linalg.cholesky(M))
-    return float(np.sqrt(np.linalg.eigvalsh(Li @ K @ Li.T)[0]) / (2 * np.pi))
+        K[np.ix_(idx, idx)] += kb + KAPPA * SHEAR * AREA * le * np.outer(B, B)
+        M[np.ix_(idx[::2], idx[::2])] += DENSITY * AREA * m1
+        M[np.ix_(idx[1::2], idx[1::2])] += DENSITY * INERTIA * m1
+    Li = np.linalg.inv(np.linalg.cholesky(M[2:, 2:]))  # node 0 clamped
+    return float(np.sqrt(np.linalg.eigvalsh(Li @ K[2:, 2:] @ Li.T)[0]) / (2 * np.pi))
 
 
 def beam_scene(cells, diagonal="alternate", model="linear", dt=1e-3, duration=1.0,
-               damping=None, tolerance=1e-5, output_every=500, scheme="triangle") -> dict:
+               damping=None, tolerance=1e-5, scheme="triangle") -> dict:
+    """The beam on n_x × n_y ``cells``, step dt [s]; with ``damping`` c [1/s], until static."""
     scene = {"name": "slender_beam", "precision": "float64", "scheme": {"strain": scheme},
              "mesh": {"shape": "rectangle", "length": LENGTH, "height": HEIGHT,
                       "origin": [0.0, -HEIGHT / 2], "cells": list(cells), "diagonal": diagonal},
              "material": {"model": model, "young": YOUNG, "poisson": POISSON,
                           "density": DENSITY, "plane": "strain"},
-             "time": {"dt": dt, "duration": duration, "output_every": output_every},
-             "fixed": [{"side": "left"}],
-             "traction": [{"side": "right", "value": [0.0, TRACTION]}],
-             "probe": {"point": [LENGTH, 0.0]}}
+             "time": {"dt": dt, "duration": duration, "output_every": 500},
+             "fixed": [{"side": "left"}], "probe": {"point": [LENGTH, 0.0]},
+             "traction": [{"side": "right", "value": [0.0, TRACTION]}]}
     if damping is not None:
         scene["damping"] = {"mass": damping}
         scene["time"].update(until_static=True, static_tolerance=tolerance)
@@ -110,20 +96,18 @@ def beam_scene(cells, diagonal="alternate", model="linear", dt=1e-3, duration=1.
 
 
 @functools.cache
-def stable_dt(cells, diagonal, model, safety=0.9, scheme="triangle") -> float:
+def stable_dt(cells, diagonal, model, scheme="triangle") -> float:
     """0.9 × the predicted critical step 2/ω_max of the mesh and scheme [s]."""
-    scene = parse_scene(beam_scene(cells, diagonal, model, scheme=scheme))
-    return safety * critical_dt(scene_omega_max(scene))
+    return 0.9 * critical_step(beam_scene(cells, diagonal, model, scheme=scheme))
 
 
 def static_deflection(cells, diagonal="alternate", model="linear", tolerance=1e-5,
                       scheme="triangle"):
     """Tip deflection u_y [m] at rest by dynamic relaxation, and the number of steps taken."""
-    dt = stable_dt(cells, diagonal, model, scheme=scheme)
     c = 2 * (2 * np.pi * theory()["f_t"])  # critical damping of the first mode
-    scene = parse_scene(beam_scene(cells, diagonal, model, dt, 400.0, c, tolerance,
-                                   scheme=scheme))
-    result = run_scene(scene, "cpu", None, outputs=OutputOptions(usd=False),
+    scene = beam_scene(cells, diagonal, model, stable_dt(cells, diagonal, model, scheme), 400.0,
+                       c, tolerance, scheme)
+    result = run_scene(parse_scene(scene), "cpu", None, outputs=OutputOptions(usd=False),
                        control=RunControl(keep_frames=False))
     if not result.at_rest:
         raise RuntimeError(f"{cells} {diagonal} {model} {scheme}: not at rest after "
@@ -153,21 +137,17 @@ def natural_frequency(cells, diagonal="alternate", model="linear", periods=3.0,
                       samples_per_period=100, scheme="triangle"):
     """First frequency [Hz] from the undamped tip history after a sudden constant load, the fitted
     mean tip deflection [m], and the (t, u_y) history."""
-    guess = theory()["f_t"]
-    dt = stable_dt(cells, diagonal, model, scheme=scheme)
+    guess, dt = theory()["f_t"], stable_dt(cells, diagonal, model, scheme)
     every = max(1, int(round(1.0 / (guess * samples_per_period * dt))))
-    scene = parse_scene(beam_scene(cells, diagonal, model, dt, 2 * periods / guess,
-                                   scheme=scheme))
-    sim = Simulation(scene, "cpu")
-    t, u = [0.0], [0.0]
+    scene = beam_scene(cells, diagonal, model, dt, 2 * periods / guess, scheme=scheme)
+    sim, t, u = Simulation(parse_scene(scene), "cpu"), [0.0], [0.0]
     while t[-1] < periods / guess:
         sim.step(every)
         frame = sim.diagnostics()
         t.append(frame.time)
         u.append(frame.probe_uy)
     t, u = np.array(t), np.array(u)
-    f, mean = fit_frequency(t, u, guess)
-    return f, mean, (t, u)
+    return *fit_frequency(t, u, guess), (t, u)
 
 
 def richardson(ny, values):
@@ -178,34 +158,32 @@ def richardson(ny, values):
 
 def plot(rows, th, limits, path):
     """Deflection and frequency over the meshes, as ratios to theory and as errors (log-log)."""
-    fig, (a1, a2, a3) = harness.figure(1, 3, figsize=(15, 4.8))
-    colours = {("triangle", "alternate"): "C0", ("triangle", "right"): "C1",
-               ("edge", "alternate"): "C2", ("edge", "right"): "C3"}
-    for model, marker, ls in (("linear", "o", "-"), ("stvk", "x", ":")):
-        for (scheme, diagonal), color in colours.items():
-            sel = [r for r in rows if (r["model"], r["scheme"], r["diagonal"]) ==
-                   (model, scheme, diagonal)]
-            if not sel:
-                continue
-            ny = np.array([r["ny"] for r in sel])
-            d = np.array([r["deflection"] / th["delta_t"] for r in sel])
-            f = np.array([r["frequency"] / th["f_t"] for r in sel])
-            label = f"{scheme}, {model}, {diagonal}"
-            a1.plot(ny, d, marker=marker, color=color, ls=ls, label=label)
-            a2.plot(ny, f, marker=marker, color=color, ls=ls, label=label)
+    fig, axes = harness.figure(1, 3, figsize=(15, 4.8))
+    colours = {pair: f"C{i}" for i, pair in enumerate(itertools.product(SCHEMES, DIAGONALS))}
+    for (model, marker, ls), ((scheme, diagonal), color) in itertools.product(
+            (("linear", "o", "-"), ("stvk", "x", ":")), colours.items()):
+        sel = [r for r in rows if (r["model"], r["scheme"], r["diagonal"]) ==
+               (model, scheme, diagonal)]
+        if not sel:
+            continue
+        ny = np.array([r["ny"] for r in sel])
+        ratios = [np.array([r[key] / th[ref] for r in sel])
+                  for key, ref in (("deflection", "delta_t"), ("frequency", "f_t"))]
+        for ax, y in zip(axes, ratios):
+            ax.plot(ny, y, marker=marker, color=color, ls=ls, label=f"{scheme}, {model}, {diagonal}")
+        for y, what, m, style in zip(ratios, ("deflection", "frequency"), "os", ("-", "--")):
             if model == "linear":
-                a3.loglog(ny, 100 * np.abs(d - 1), marker="o", color=color,
-                          label=f"deflection, {scheme}, {diagonal}")
-                a3.loglog(ny, 100 * np.abs(f - 1), marker="s", color=color, ls="--",
-                          label=f"frequency, {scheme}, {diagonal}")
+                axes[2].loglog(ny, 100 * np.abs(y - 1), marker=m, color=color, ls=style,
+                               label=f"{what}, {scheme}, {diagonal}")
     ny = np.array([4, 20])
-    a3.loglog(ny, 12.6 * (ny / 4.0) ** -2, "k:", lw=0.8, label="slope −2")
-    a3.axhline(1.0, color="0.5", lw=0.8)
+    axes[2].loglog(ny, 12.6 * (ny / 4.0) ** -2, "k:", lw=0.8, label="slope −2")
+    axes[2].axhline(1.0, color="0.5", lw=0.8)
     refs = ({"δ_A (T&G, axis fixed at the wall)": th["delta_eb"] / th["delta_t"],
              "δ_B (T&G, section fixed at the wall)": th["delta_b"] / th["delta_t"]},
             {"Euler–Bernoulli f_EB": th["f_eb"] / th["f_t"]})
-    for ax, ref, key, name in ((a1, refs[0], 0, "tip deflection / δ_T"),
-                               (a2, refs[1], 1, "first frequency / f_T")):
+    names = (("tip deflection / δ_T", "static tip deflection (dynamic relaxation)"),
+             ("first frequency / f_T", "first natural frequency (undamped, fitted)"))
+    for key, (ax, ref, (name, title)) in enumerate(zip(axes, refs, names)):
         ax.axhspan(0.99, 1.01, color="0.9", label="±1 %")
         ax.axhline(1.0, color="k", lw=0.8)
         for (label, value), ls in zip(ref.items(), ("--", "-.")):
@@ -213,15 +191,12 @@ def plot(rows, th, limits, path):
         if ("triangle", "linear") in limits:
             ax.axhline(limits["triangle", "linear"][key], color="k", ls=":", lw=1.2,
                        label="mesh limit (Richardson, triangle, linear)")
-        ax.set_ylabel(name)
+        ax.set(ylabel=name, title=title)
+    axes[2].set_title("|error| against δ_T and f_T [%] (linear)")
+    axes[2].set_xticks([4, 8, 12, 16, 20], ["4", "8", "12", "16", "20"])
+    axes[2].minorticks_off()
+    for ax in axes:
         ax.legend(fontsize=6)
-    a1.set_title("static tip deflection (dynamic relaxation)")
-    a2.set_title("first natural frequency (undamped, fitted)")
-    a3.set_title("|error| against δ_T and f_T [%] (linear)")
-    a3.legend(fontsize=6)
-    a3.set_xticks([4, 8, 12, 16, 20], ["4", "8", "12", "16", "20"])
-    a3.minorticks_off()
-    for ax in (a1, a2, a3):
         ax.set_xlabel("cells through the height n_y (n_x = 20 n_y)")
         ax.grid(alpha=0.3, which="both")
     fig.suptitle(f"Cantilever L/h = {LENGTH / HEIGHT:.0f}, plane strain, end traction "
@@ -229,17 +204,16 @@ def plot(rows, th, limits, path):
     harness.save(fig, path)
 
 
-def beam_row(scheme, model, diagonal, nx, ny, th) -> dict:
-    """Static deflection and first frequency of one mesh, their errors and the wall time."""
-    start = time.perf_counter()
+def beam_row(scheme, model, diagonal, ny, th) -> dict:
+    """Static deflection and first frequency on 20 n_y × n_y cells, their errors, the wall time."""
+    start, nx = time.perf_counter(), 20 * ny
     uy, steps = static_deflection((nx, ny), diagonal, model, scheme=scheme)
     f, mean, _ = natural_frequency((nx, ny), diagonal, model, scheme=scheme)
     row = {"scheme": scheme, "model": model, "diagonal": diagonal, "nx": nx, "ny": ny,
-           "triangles": 2 * nx * ny, "dt": stable_dt((nx, ny), diagonal, model, scheme=scheme),
+           "triangles": 2 * nx * ny, "dt": stable_dt((nx, ny), diagonal, model, scheme),
            "static_steps": steps, "deflection": -uy, "frequency": f,
-           "mean_of_vibration": -mean, "wall_s": time.perf_counter() - start}
-    row["deflection_error"] = row["deflection"] / th["delta_t"] - 1
-    row["frequency_error"] = f / th["f_t"] - 1
+           "mean_of_vibration": -mean, "wall_s": time.perf_counter() - start,
+           "deflection_error": -uy / th["delta_t"] - 1, "frequency_error": f / th["f_t"] - 1}
     print(f"{scheme:8} {model:7} {diagonal:9} {nx:>3}x{ny:<3} {row['triangles']:>6} "
           f"{row['dt']:9.3g} {steps:>7} {uy:10.6f} {100 * row['deflection_error']:+7.2f}% "
           f"{f:9.6f} {100 * row['frequency_error']:+7.2f}% {row['wall_s']:5.0f}s", flush=True)
@@ -250,38 +224,30 @@ def main(argv=None):
     args = harness.parser(__doc__, device=False, quick="coarse meshes only (about a minute)",
                           out="docs").parse_args(argv)
     quiet()
-    th = theory()
-    f_fe = timoshenko_fe_frequency()
+    th, f_fe = theory(), timoshenko_fe_frequency()
     print(f"theory: δ_EB = δ_A = {th['delta_eb']:.6g} m, δ_T = {th['delta_t']:.6g} m, "
           f"δ_B = {th['delta_b']:.6g} m; f_EB = {th['f_eb']:.6g} Hz, f_T = {th['f_t']:.6g} Hz "
           f"(1D Timoshenko FE: {f_fe:.6g} Hz, {100 * (f_fe / th['f_t'] - 1):+.4f} %)")
-    rows = []
-    header = (f"{'scheme':8} {'model':7} {'diagonal':9} {'cells':>7} {'tri':>6} {'dt [s]':>9} "
-              f"{'steps':>7} {'u_y [m]':>10} {'δ/δ_T-1':>8} {'f1 [Hz]':>9} {'f/f_T-1':>8} "
-              f"{'wall':>6}")
-    print(header)
-    plan = QUICK if args.quick else MESHES
-    for scheme in SCHEMES:
-        for model in MODELS:
-            for diagonal, nx, ny in plan[scheme]:
-                rows.append(beam_row(scheme, model, diagonal, nx, ny, th))
+    print(f"{'scheme':8} {'model':7} {'diagonal':9} {'cells':>7} {'tri':>6} {'dt [s]':>9} "
+          f"{'steps':>7} {'u_y [m]':>10} {'δ/δ_T-1':>8} {'f1 [Hz]':>9} {'f/f_T-1':>8} "
+          f"{'wall':>6}")
+    plan, groups = QUICK if args.quick else MESHES, list(itertools.product(SCHEMES, MODELS))
+    rows = [beam_row(scheme, model, diagonal, ny, th) for scheme, model in groups
+            for diagonal, nys in zip(DIAGONALS, plan[scheme]) for ny in nys]
     limits = {}
-    for scheme in SCHEMES:
-        for model in MODELS:
-            sel = [r for r in rows if (r["scheme"], r["model"], r["diagonal"]) ==
-                   (scheme, model, "alternate")][-3:]
-            if len(sel) == 3:
-                ny = [r["ny"] for r in sel]
-                d = richardson(ny, [r["deflection"] for r in sel])
-                f = richardson(ny, [r["frequency"] for r in sel])
-                limits[scheme, model] = (d / th["delta_t"], f / th["f_t"])
-                print(f"{scheme} {model}: mesh limit (Richardson in 1/n_y², alternate n_y = "
-                      f"{ny}): δ∞/δ_T − 1 = {100 * (d / th['delta_t'] - 1):+.2f} %, "
-                      f"f∞/f_T − 1 = {100 * (f / th['f_t'] - 1):+.2f} %")
-    out = args.out
-    harness.write_csv(out / "beam.csv", rows)
-    plot(rows, th, limits, out / "beam.png")
-    print(f"wrote {out / 'beam.csv'}, {out / 'beam.png'}")
+    for scheme, model in groups:
+        sel = [r for r in rows if (r["scheme"], r["model"], r["diagonal"]) ==
+               (scheme, model, "alternate")][-3:]
+        if len(sel) == 3:
+            ny = [r["ny"] for r in sel]
+            d, f = (richardson(ny, [r[key] for r in sel]) for key in ("deflection", "frequency"))
+            limits[scheme, model] = (d / th["delta_t"], f / th["f_t"])
+            print(f"{scheme} {model}: mesh limit (Richardson in 1/n_y², alternate n_y = "
+                  f"{ny}): δ∞/δ_T − 1 = {100 * (d / th['delta_t'] - 1):+.2f} %, "
+                  f"f∞/f_T − 1 = {100 * (f / th['f_t'] - 1):+.2f} %")
+    harness.write_csv(args.out / "beam.csv", rows)
+    plot(rows, th, limits, args.out / "beam.png")
+    print(f"wrote {args.out / 'beam.csv'}, {args.out / 'beam.png'}")
     return rows
 
 

@@ -15,8 +15,6 @@ started with the velocity v₀ + ½ Δt a₀, an O(Δt) kick whenever a₀ ≠ 0
 Writes ``convergence.csv`` and ``convergence.png`` into --out and prints the tables.
 """
 
-from __future__ import annotations
-
 import sys
 from pathlib import Path
 
@@ -40,23 +38,37 @@ PROBLEMS = {
 }
 SPACE_LEVELS = {"plate": (8, 16, 32, 64, 128, 256), "cantilever": (4, 8, 16, 32, 64, 128)}
 QUICK_LEVELS = {"plate": (8, 16, 32, 64), "cantilever": (4, 8, 16, 32)}
+SCHEMES = ("triangle", "edge")
 # (problem, scheme, diagonal): the seed's two series on their full levels, every other
 # scheme and diagonal one level short (the finest meshes take minutes on the CPU).
-SERIES = [(problem, scheme, diagonal) for problem in PROBLEMS
-          for scheme in ("triangle", "edge") for diagonal in ("right", "alternate")]
-SCHEMES = ("triangle", "edge")
+SERIES = [(problem, scheme, diagonal) for problem in PROBLEMS for scheme in SCHEMES
+          for diagonal in ("right", "alternate")]
 TIME_STEPS = tuple(1e-3 / 2**k for k in range(6))
 T_END, DT_REF = 0.25, 1e-3 / 512
 
 
+def critical_step(scene: dict) -> float:
+    """The predicted critical step 2/ω_max [s] of a scene given as a dict."""
+    return critical_dt(scene_omega_max(parse_scene(scene)))
+
+
+def samples(sim, steps: int, every: int):
+    """The diagnostics of ``sim`` now and after each ``every`` steps, to ``steps`` steps in all."""
+    while True:
+        yield sim.diagnostics()
+        if sim.step_count >= steps:
+            return
+        sim.step(min(every, steps - sim.step_count))
+
+
 def static_scene(problem: str, n: int, dt: float = 1e-3, tolerance: float = 1e-7,
                  scheme: str = "triangle", diagonal: str | None = None) -> dict:
+    """``problem`` on n × its base cells, relaxed with step dt [s] until static at tolerance."""
     length, height, base, fixed, load, probe, c, default = PROBLEMS[problem]
-    diagonal = diagonal or default
     return {"name": problem, "precision": "float64", "scheme": {"strain": scheme},
             "mesh": {"shape": "rectangle", "length": length, "height": height,
                      "origin": [0.0, -height / 2], "cells": [base[0] * n, base[1] * n],
-                     "diagonal": diagonal},
+                     "diagonal": diagonal or default},
             "material": {"model": "linear", "young": YOUNG, "poisson": POISSON,
                          "density": DENSITY},
             "time": {"dt": dt, "duration": 1e4 * dt, "until_static": True,
@@ -65,17 +77,14 @@ def static_scene(problem: str, n: int, dt: float = 1e-3, tolerance: float = 1e-7
             **load}
 
 
-def static_probe(problem: str, n: int, dt_coarse: tuple[int, float] | None = None,
-                 tolerance: float = 1e-7, check_every: int = 200, scheme: str = "triangle",
-                 diagonal: str | None = None) -> tuple[float, int]:
-    """Probe u_y [m] at rest and the steps taken. The step is 0.8 × the critical step, which
-    scales exactly as 1/n on these self-similar meshes: computed once on a coarse mesh
-    ``dt_coarse = (n0, dt_crit(n0))`` (power iteration is slow on the finest meshes)."""
-    kind = dict(scheme=scheme, diagonal=diagonal)
-    n0, crit0 = dt_coarse or (n, critical_dt(scene_omega_max(parse_scene(
-        static_scene(problem, n, **kind)))))
-    dt = 0.8 * crit0 * n0 / n
-    sim = Simulation(parse_scene(static_scene(problem, n, dt, tolerance, **kind)), "cpu")
+def static_probe(problem: str, n: int, dt_coarse: tuple[int, float], tolerance: float = 1e-7,
+                 check_every: int = 200, **kind) -> tuple[float, int]:
+    """Probe u_y [m] at rest and the steps taken (``kind``: scheme, diagonal). The step is 0.8 ×
+    the critical step, which scales exactly as 1/n on these self-similar meshes: computed once on
+    a coarse mesh ``dt_coarse = (n0, dt_crit(n0))`` (power iteration is slow on fine meshes)."""
+    n0, crit0 = dt_coarse
+    sim = Simulation(parse_scene(static_scene(problem, n, 0.8 * crit0 * n0 / n, tolerance,
+                                              **kind)), "cpu")
     best, stalled = np.inf, 0
     while True:
         sim.step(check_every)
@@ -105,20 +114,17 @@ def space_study(problem: str, levels, scheme: str = "triangle",
     """Rows of the probe u_y at rest on each level n, the Richardson limit of the last three,
     the error against it and the observed orders (``problem`` with ``scheme`` and ``diagonal``,
     default the problem's own)."""
-    diagonal = diagonal or PROBLEMS[problem][7]
-    kind = dict(scheme=scheme, diagonal=diagonal)
-    crit = (levels[0], critical_dt(scene_omega_max(parse_scene(
-        static_scene(problem, levels[0], **kind)))))
-    values, rows = [], []
+    kind = dict(scheme=scheme, diagonal=diagonal or PROBLEMS[problem][7])
+    crit = (levels[0], critical_step(static_scene(problem, levels[0], **kind)))
+    rows = []
     for n in levels:
         uy, steps = static_probe(problem, n, crit, **kind)
-        values.append(uy)
-        rows.append({"study": f"space:{problem}", "scheme": scheme, "diagonal": diagonal,
-                     "n": n, "h": PROBLEMS[problem][1] / (PROBLEMS[problem][2][1] * n),
+        rows.append({"study": f"space:{problem}", **kind, "n": n,
+                     "h": PROBLEMS[problem][1] / (PROBLEMS[problem][2][1] * n),
                      "steps": steps, "probe_uy": uy})
+    values = [r["probe_uy"] for r in rows]
     limit = richardson(values)
-    p = np.concatenate([[np.nan, np.nan], orders(values)])
-    for row, order in zip(rows, p):
+    for row, order in zip(rows, np.concatenate([[np.nan, np.nan], orders(values)])):
         row.update(reference=limit, error=abs(row["probe_uy"] - limit), order=order)
     return rows
 
@@ -127,12 +133,9 @@ def probe_at(scene_name: str, dt: float, t_end: float = T_END, scheme: str = "tr
     """Probe u_y [m] at t_end of a built-in scene run in float64 with step dt."""
     scene = load_scene(scene_name, ['precision="float64"', f"time.dt={dt!r}",
                                     f'scheme.strain="{scheme}"'])
-    sim = Simulation(scene, "cpu")
     steps = int(round(t_end / dt))
-    chunk = max(1, steps // 10)
-    while sim.step_count < steps:
-        sim.step(min(chunk, steps - sim.step_count))
-    return sim.diagnostics().probe_uy
+    *_, last = samples(Simulation(scene, "cpu"), steps, max(1, steps // 10))
+    return last.probe_uy
 
 
 def time_study(steps=TIME_STEPS, dt_ref=DT_REF, t_end=T_END, scene="cantilever_traction",
@@ -149,6 +152,7 @@ def time_study(steps=TIME_STEPS, dt_ref=DT_REF, t_end=T_END, scene="cantilever_t
 
 
 def fitted_slope(x, y) -> float:
+    """Slope of the least-squares line through (log x, log y)."""
     return float(np.polyfit(np.log(x), np.log(y), 1)[0])
 
 
@@ -156,33 +160,25 @@ def plot(space: dict, times: dict, path):
     """Space: |u_h − u∞| against h per problem (every scheme and diagonal); time: the error
     against Δt per scheme."""
     fig, axes = harness.figure(1, 3, figsize=(16, 4.6))
+    from matplotlib.ticker import NullFormatter
+
     colours = {("triangle", "right"): "C0", ("triangle", "alternate"): "C1",
                ("edge", "right"): "C2", ("edge", "alternate"): "C3"}
     for ax, problem in zip(axes, PROBLEMS):
-        for (name, scheme, diagonal), rows in space.items():
-            if name != problem:
-                continue
-            h = np.array([r["h"] for r in rows[:-1]])
-            e = np.array([r["error"] for r in rows[:-1]])
-            ok = e > 0
-            ax.loglog(h[ok], e[ok], marker="o", color=colours[scheme, diagonal],
+        for (scheme, diagonal), rows in ((k[1:], v) for k, v in space.items() if k[0] == problem):
+            h, e = (np.array([r[key] for r in rows[:-1]]) for key in ("h", "error"))
+            ax.loglog(h[e > 0], e[e > 0], marker="o", color=colours[scheme, diagonal],
                       label=f"{scheme}, {diagonal} (last order {rows[-1]['order']:.2f})")
         ax.loglog(h, e[-1] * (h / h[-1]) ** 2, "k:", lw=0.8)
-        ax.set_xlabel("cell size h [m]")
-        ax.set_ylabel("|u_h − u∞| at the probe [m]")
-        ax.set_title(f"space: {problem} at rest (dotted: slope 2)")
-    a2 = axes[2]
+        ax.set(xlabel="cell size h [m]", ylabel="|u_h − u∞| at the probe [m]",
+               title=f"space: {problem} at rest (dotted: slope 2)")
     for (scheme, rows), marker in zip(times.items(), "os"):
-        dt = np.array([r["dt"] for r in rows])
-        e = np.array([r["error"] for r in rows])
-        a2.loglog(dt, e, marker=marker, ls="-",
-                  label=f"cantilever_traction, {scheme} (slope {fitted_slope(dt, e):.2f})")
-    a2.loglog(dt, e[-1] * dt / dt[-1], "k:", lw=0.8, label="slope 1")
-    a2.set_xlabel("time step Δt [s]")
-    a2.set_ylabel(f"|u(T) − u_ref(T)|, T = {T_END} s [m]")
-    a2.set_title("time: symplectic Euler, fixed mesh")
-    from matplotlib.ticker import NullFormatter
-
+        dt, e = (np.array([r[key] for r in rows]) for key in ("dt", "error"))
+        axes[2].loglog(dt, e, marker=marker, ls="-",
+                       label=f"cantilever_traction, {scheme} (slope {fitted_slope(dt, e):.2f})")
+    axes[2].loglog(dt, e[-1] * dt / dt[-1], "k:", lw=0.8, label="slope 1")
+    axes[2].set(xlabel="time step Δt [s]", ylabel=f"|u(T) − u_ref(T)|, T = {T_END} s [m]",
+                title="time: symplectic Euler, fixed mesh")
     for ax in axes:
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=7)
@@ -194,11 +190,11 @@ def main(argv=None):
     args = harness.parser(__doc__, device=False, quick="fewer refinements (seconds)",
                           out="docs").parse_args(argv)
     quiet()
-    space = {}
+    space, times = {}, {}
     for problem, scheme, diagonal in SERIES:
+        full = SPACE_LEVELS[problem]
         seed = scheme == "triangle" and diagonal == PROBLEMS[problem][7]
-        levels = QUICK_LEVELS[problem] if args.quick else (
-            SPACE_LEVELS[problem] if seed else SPACE_LEVELS[problem][:-1])
+        levels = QUICK_LEVELS[problem] if args.quick else (full if seed else full[:-1])
         space[problem, scheme, diagonal] = rows = space_study(problem, levels, scheme, diagonal)
         print(f"space, {problem}, {scheme}, {diagonal} (u∞ = {rows[0]['reference']:.9g} m, "
               "Richardson)")
@@ -206,7 +202,6 @@ def main(argv=None):
         for r in rows:
             print(f"{r['n']:5d} {r['h']:9.5f} {r['steps']:7d} {r['probe_uy']:14.9g} "
                   f"{r['error']:10.3e} {r['order']:6.2f}", flush=True)
-    times = {}
     for scheme in SCHEMES:
         times[scheme] = rows = time_study(scheme=scheme)
         print(f"time, cantilever_traction, {scheme}, T = {T_END} s (reference: Richardson from "
@@ -216,13 +211,11 @@ def main(argv=None):
             print(f"{r['dt']:10.3e} {r['probe_uy']:14.9g} {r['error']:10.3e} {r['order']:6.2f}")
         dt = [r["dt"] for r in rows]
         print(f"fitted slope in time: {fitted_slope(dt, [r['error'] for r in rows]):.3f}")
-    out = args.out
-    rows = [r for rs in space.values() for r in rs] + [r for rs in times.values() for r in rs]
-    fields = ["study", "scheme", "diagonal", "n", "h", "dt", "steps", "probe_uy", "reference",
-              "error", "order"]
-    harness.write_csv(out / "convergence.csv", rows, fields)
-    plot(space, times, out / "convergence.png")
-    print(f"wrote {out / 'convergence.csv'}, {out / 'convergence.png'}")
+    rows = [r for study in (space, times) for rs in study.values() for r in rs]
+    harness.write_csv(args.out / "convergence.csv", rows, ["study", "scheme", "diagonal", "n",
+                      "h", "dt", "steps", "probe_uy", "reference", "error", "order"])
+    plot(space, times, args.out / "convergence.png")
+    print(f"wrote {args.out / 'convergence.csv'}, {args.out / 'convergence.png'}")
     return space, times
 
 

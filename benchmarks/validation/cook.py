@@ -11,8 +11,6 @@ Float64, CPU; both strain schemes, n = 2 … 64 (--quick: up to 16). Writes ``co
 the wall time of each solve.
 """
 
-from __future__ import annotations
-
 import sys
 import time
 from pathlib import Path
@@ -27,9 +25,7 @@ POINT = (48.0, 52.0)
 YOUNG, POISSON, SHEAR = 1.0, 1.0 / 3.0, 1.0 / 16.0  # [Pa], [-], [Pa]: a resultant of 1 N/m
 DT = 1.0e6  # [s]: a static step (inertia negligible)
 DENSITY = 1.0e-12  # [kg/m³]
-LEVELS = (2, 4, 8, 16, 32, 64)
-QUICK_LEVELS = (2, 4, 8, 16)
-SCHEMES = ("triangle", "edge")
+LEVELS, QUICK_LEVELS, SCHEMES = (2, 4, 8, 16, 32, 64), (2, 4, 8, 16), ("triangle", "edge")
 
 
 def cook_mesh(n: int):
@@ -40,8 +36,7 @@ def cook_mesh(n: int):
     m = rectangle(1.0, 1.0, cells=(n, n), diagonal="right")
     s, t = m.vertices[:, 0], m.vertices[:, 1]
     vertices = np.column_stack([48.0 * s, 44.0 * s + t * (44.0 - 28.0 * s)])
-    sides = {name: m.side_vertices(name) for name in ("left", "right")}
-    return build_mesh(vertices, m.triangles, sides)
+    return build_mesh(vertices, m.triangles, {k: m.side_vertices(k) for k in ("left", "right")})
 
 
 def solve(n: int, scheme: str, device: str = "cpu") -> dict:
@@ -52,9 +47,8 @@ def solve(n: int, scheme: str, device: str = "cpu") -> dict:
     from warp_fvm.solvers.implicit import NewtonOptions
 
     mesh = cook_mesh(n)
-    builder = wf.ModelBuilder(mesh, wf.Linear(young=YOUNG, poisson=POISSON, density=DENSITY,
-                                              plane="stress"),
-                              precision="float64", scheme=scheme)
+    material = wf.Linear(young=YOUNG, poisson=POISSON, density=DENSITY, plane="stress")
+    builder = wf.ModelBuilder(mesh, material, precision="float64", scheme=scheme)
     builder.fix("left")
     builder.add_traction("right", (0.0, SHEAR))
     model = builder.finalize(device)
@@ -78,26 +72,23 @@ def study(levels=LEVELS, schemes=SCHEMES) -> list[dict]:
     rows = []
     for scheme in schemes:
         solve(2, scheme)  # compiles the kernels outside the timing
-        previous = None
-        for n in levels:
-            row = solve(n, scheme)
-            row["order"] = (float(np.log2(abs(previous) / abs(row["error"])))
+        rows += (new := [solve(n, scheme) for n in levels])
+        for previous, row in zip([None] + new, new):
+            row["order"] = (float(np.log2(abs(previous["error"]) / abs(row["error"])))
                             if previous is not None else float("nan"))
-            previous = row["error"]
-            rows.append(row)
     return rows
 
 
 def plot(rows: list[dict], path: Path) -> None:
+    """|error| [%] against the triangle count, log-log, one line per scheme."""
     fig, ax = harness.figure(figsize=(6, 4))
     for scheme in SCHEMES:
         r = [x for x in rows if x["scheme"] == scheme]
         ax.loglog([x["triangles"] for x in r], [abs(x["error"]) * 100 for x in r], "o-",
                   label=f"{scheme} strain")
     ax.axhline(1.0, color="grey", lw=0.8, ls="--")
-    ax.set_xlabel("triangles")
-    ax.set_ylabel(f"|u_y(48, 52) / {REFERENCE} - 1| [%]")
-    ax.set_title("Cook's membrane, linear plane stress")
+    ax.set(xlabel="triangles", ylabel=f"|u_y(48, 52) / {REFERENCE} - 1| [%]",
+           title="Cook's membrane, linear plane stress")
     ax.legend()
     harness.save(fig, path)
 

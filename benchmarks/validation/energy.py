@@ -13,8 +13,6 @@ StVK, so its mesh series also run with ``neo_hookean``). Writes ``energy_*.png``
 ``energy.csv`` into --out and prints the table.
 """
 
-from __future__ import annotations
-
 import sys
 from pathlib import Path
 
@@ -24,7 +22,7 @@ from warp_fvm import Simulation, load_scene, quiet
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/, for harness.py
 import harness  # noqa: E402
-from convergence import fitted_slope  # noqa: E402
+from convergence import fitted_slope, samples  # noqa: E402
 
 SCENES = {"free_compressed": 0.0, "traction_release": 0.25}  # scene: start of the window [s]
 RELEASE = 0.2  # traction_release: the traction stops here [s]
@@ -32,26 +30,21 @@ DURATION, SAMPLE = 2.0, 1e-3  # [s]
 DTS = (1e-3, 5e-4, 2.5e-4, 1.25e-4, 6.25e-5)
 REFINE = (1, 2, 4, 8)  # cells = 14k × 4k
 DT_FIXED = 2.5e-4
+WHAT = {"dt": "vs Δt (14 × 4)", "h": "vs h (Δt = 0.25 ms)", "both": "vs h with Δt ∝ h"}
 
 
 def history(scene_name: str, dt: float, refine: int = 1, model: str = "stvk",
-            duration: float = DURATION):
-    """Frames of a built-in scene in float64, sampled every SAMPLE seconds: an array with columns
-    time, kinetic, elastic, gravity, external_work, total, min_det_f."""
+            duration: float = DURATION) -> np.ndarray:
+    """Frames of a built-in scene in float64 on 14k × 4k cells (k = refine), sampled every SAMPLE
+    seconds: shape [frames, 7], columns time, kinetic, elastic, gravity, external_work, total,
+    min_det_f."""
     scene = load_scene(scene_name, ['precision="float64"', f"time.dt={dt!r}",
                                     f"mesh.cells=[{14 * refine},{4 * refine}]",
                                     f'material.model="{model}"'])
-    sim = Simulation(scene, "cpu")
-    every = max(1, int(round(SAMPLE / dt)))
-    steps = int(round(duration / dt))
-    rows = []
-    while True:
-        f = sim.diagnostics()
-        rows.append((f.time, f.kinetic, f.elastic, f.gravity, f.external_work, f.total,
-                     f.min_det_f))
-        if sim.step_count >= steps:
-            return np.array(rows)
-        sim.step(min(every, steps - sim.step_count))
+    frames = samples(Simulation(scene, "cpu"), int(round(duration / dt)),
+                     max(1, int(round(SAMPLE / dt))))
+    return np.array([(f.time, f.kinetic, f.elastic, f.gravity, f.external_work, f.total,
+                      f.min_det_f) for f in frames])
 
 
 def fluctuation(scene_name: str, h: np.ndarray) -> float:
@@ -62,23 +55,18 @@ def fluctuation(scene_name: str, h: np.ndarray) -> float:
     return float(np.ptp(total[window]) / scale)
 
 
-def series_runs(series: str, quick: bool):
-    """(refine, dt) of the runs of one series."""
-    dts, refine = (DTS[:3], REFINE[:3]) if quick else (DTS, REFINE)
-    if series == "dt":
-        return [(1, dt) for dt in dts]
-    return [(k, DT_FIXED if series == "h" else 1e-3 / k) for k in refine]
-
-
 def study(quick: bool = False):
     """Rows (dicts) of every run and the fitted slope of each (scene, model, series); a slope is
     nan where a run inverted a triangle (min det F ≤ 0: the answer is meaningless)."""
-    plan = [(name, "stvk", series) for name in SCENES for series in ("dt", "h", "both")]
+    dts, refine = (DTS[:3], REFINE[:3]) if quick else (DTS, REFINE)
+    runs = {"dt": [(1, dt) for dt in dts], "h": [(k, DT_FIXED) for k in refine],
+            "both": [(k, 1e-3 / k) for k in refine]}  # (refine, dt) of each series
+    plan = [(name, "stvk", series) for name in SCENES for series in runs]
     plan += [("traction_release", "neo_hookean", series) for series in ("h", "both")]
     rows, slopes = [], {}
     for name, model, series in plan:
         sel = []
-        for k, dt in series_runs(series, quick):
+        for k, dt in runs[series]:
             h = history(name, dt, k, model)
             sel.append({"scene": name, "model": model, "series": series, "nx": 14 * k,
                         "ny": 4 * k, "dt": dt, "fluctuation": fluctuation(name, h),
@@ -91,64 +79,58 @@ def study(quick: bool = False):
     return rows, slopes
 
 
-def plot_energies(scene_name: str, path: Path, fine: np.ndarray | None = None):
+def plot_energies(scene_name: str, path: Path):
+    """The energies of the 14 × 4 run at Δt = 1 ms, and the total of runs refined in h and Δt."""
     h = history(scene_name, 1e-3)
     t = h[:, 0]
     fig, axes = harness.figure(1, 2, figsize=(12, 4.2), gridspec_kw={"width_ratios": [3, 2]})
-    ax = axes[0]
     for col, label, color in ((1, "kinetic", "C0"), (2, "elastic", "C1"), (3, "gravity", "C2"),
                               (4, "external work", "C4"), (5, "total = K + U + G − W", "k")):
         if col != 4 or np.ptp(h[:, col]) > 0:  # gravity is shown even where it is 0
-            ax.plot(t, h[:, col], color=color, lw=1.0, label=label)
+            axes[0].plot(t, h[:, col], color=color, lw=1.0, label=label)
     running = np.cumsum(h[:, 5]) / np.arange(1, len(t) + 1)
-    ax.plot(t, running, color="orange", lw=1.5, label="running mean of total")
+    axes[0].plot(t, running, color="orange", lw=1.5, label="running mean of total")
     if scene_name == "traction_release":
-        ax.axvline(RELEASE, color="r", ls="--", lw=1, label=f"release, t = {RELEASE} s")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("energy [J]")
-    ax.set_title(f"{scene_name} (14 × 4 cells, Δt = 1 ms, float64)")
-    ax.legend(fontsize=8, loc="best")
-    ax.grid(alpha=0.3)
-    ax = axes[1]  # the seed's Fig. 18: the band shrinks with a finer mesh and a smaller step
-    for k, color in ((1, "k"), (2, "C3"), (4, "C0")):
+        axes[0].axvline(RELEASE, color="r", ls="--", lw=1, label=f"release, t = {RELEASE} s")
+    axes[0].set(ylabel="energy [J]", title=f"{scene_name} (14 × 4 cells, Δt = 1 ms, float64)")
+    axes[0].legend(fontsize=8, loc="best")
+    for k, color in ((1, "k"), (2, "C3"), (4, "C0")):  # the seed's Fig. 18: the band shrinks
         hk = h if k == 1 else history(scene_name, 1e-3 / k, k)
-        ax.plot(hk[:, 0], hk[:, 5] - hk[0, 5], color=color, lw=0.9,
-                label=f"{14 * k} × {4 * k} cells, Δt = {1 / k:g} ms, min det F "
-                      f"{hk[:, 6].min():.2f}")
+        axes[1].plot(hk[:, 0], hk[:, 5] - hk[0, 5], color=color, lw=0.9,
+                     label=f"{14 * k} × {4 * k} cells, Δt = {1 / k:g} ms, min det F "
+                           f"{hk[:, 6].min():.2f}")
     if scene_name == "traction_release":
-        ax.axvline(RELEASE, color="r", ls="--", lw=1)
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("total − total(0) [J]")
-    ax.set_title("total energy: mesh and step refined together")
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
+        axes[1].axvline(RELEASE, color="r", ls="--", lw=1)
+    axes[1].set(ylabel="total − total(0) [J]",
+                title="total energy: mesh and step refined together")
+    axes[1].legend(fontsize=8)
+    for ax in axes:
+        ax.set_xlabel("time [s]")
+        ax.grid(alpha=0.3)
     harness.save(fig, path)
 
 
 def plot_fluctuation(rows, slopes, path: Path):
+    """The fluctuation against Δt (series dt) and against h (series h and both)."""
     fig, (a1, a2) = harness.figure(1, 2, figsize=(14, 4.6), gridspec_kw={"width_ratios": [2, 3]})
-    styles = {"h": "--", "both": "-"}
     for (name, model, series), s in slopes.items():
         sel = [r for r in rows if (r["scene"], r["model"], r["series"]) == (name, model, series)]
         marker = "o" if name == "free_compressed" else ("s" if model == "stvk" else "^")
         fit = f"slope {s:.2f}" if np.isfinite(s) else "triangles invert"
+        y = [r["fluctuation"] for r in sel]
         if series == "dt":
-            a1.loglog([r["dt"] for r in sel], [r["fluctuation"] for r in sel], marker=marker,
-                      label=f"{name} ({fit})")
+            a1.loglog([r["dt"] for r in sel], y, marker=marker, label=f"{name} ({fit})")
         else:
             what = "h, Δt = 0.25 ms" if series == "h" else "h and Δt ∝ h"
-            a2.loglog([3.0 / r["nx"] for r in sel], [r["fluctuation"] for r in sel],
-                      marker=marker, ls=styles[series],
-                      label=f"{name}, {model}: {what} ({fit})")
-    a1.set_xlabel("time step Δt [s] (14 × 4 cells, StVK)")
-    a2.set_xlabel("cell length h = 3 m / n_x")
+            a2.loglog([3.0 / r["nx"] for r in sel], y, marker=marker,
+                      ls={"h": "--", "both": "-"}[series], label=f"{name}, {model}: {what} ({fit})")
+    a1.set(xlabel="time step Δt [s] (14 × 4 cells, StVK)", title="vs time step")
+    a2.set(xlabel="cell length h = 3 m / n_x", title="vs mesh")
     for ax in (a1, a2):
         ax.set_ylabel("total-energy fluctuation (max − min) / energy scale")
         ax.grid(alpha=0.3, which="both")
     a1.legend(fontsize=7)
     a2.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
-    a1.set_title("vs time step")
-    a2.set_title("vs mesh")
     harness.save(fig, path)
 
 
@@ -156,22 +138,20 @@ def main(argv=None):
     args = harness.parser(__doc__, device=False, quick="fewer refinements",
                           out="docs").parse_args(argv)
     quiet()
-    out = args.out
     rows, slopes = study(args.quick)
     print(f"{'scene':17} {'model':11} {'series':6} {'cells':>7} {'dt [s]':>9} "
           f"{'fluctuation':>11} {'min det F':>9}")
     for r in rows:
         print(f"{r['scene']:17} {r['model']:11} {r['series']:6} {r['nx']:>3}x{r['ny']:<3} "
               f"{r['dt']:9.3g} {r['fluctuation']:11.3e} {r['min_det_f']:9.3f}")
-    what = {"dt": "vs Δt (14 × 4)", "h": "vs h (Δt = 0.25 ms)", "both": "vs h with Δt ∝ h"}
     for (name, model, series), s in slopes.items():
         text = f"{s:.2f}" if np.isfinite(s) else "none: triangles invert (min det F <= 0)"
-        print(f"fitted slope, {name}, {model}, {what[series]}: {text}")
-    harness.write_csv(out / "energy.csv", rows)
+        print(f"fitted slope, {name}, {model}, {WHAT[series]}: {text}")
+    harness.write_csv(args.out / "energy.csv", rows)
     for name in SCENES:
-        plot_energies(name, out / f"energy_{name}.png")
-    plot_fluctuation(rows, slopes, out / "energy_fluctuation.png")
-    print(f"wrote {out}/energy.csv, energy_*.png")
+        plot_energies(name, args.out / f"energy_{name}.png")
+    plot_fluctuation(rows, slopes, args.out / "energy_fluctuation.png")
+    print(f"wrote {args.out}/energy.csv, energy_*.png")
     return rows, slopes
 
 
