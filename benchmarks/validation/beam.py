@@ -1,6 +1,5 @@
 """A slender cantilever against beam theory: static tip deflection and first natural frequency
-(docs/validation.md#3-a-slender-cantilever-against-beam-theory derives the formulas and the
-limits of the comparison).
+(docs/validation.md#3-a-slender-cantilever-against-beam-theory: the formulas and their limits).
 
 The beam: L = 10 m, h = 0.5 m, plane strain, E = 1e5 Pa, ν = 0.3, ρ = 100 kg/m³, left end fixed,
 a traction t = −1 Pa (y) on the right end (P = |t| h), tip at (L, 0); float64, CPU. With
@@ -39,6 +38,12 @@ MODELS, SCHEMES, DIAGONALS = ("linear", "stvk"), ("triangle", "edge"), ("alterna
 # scheme: (n_y of the alternate meshes, n_y of the right ones), n_x = 20 n_y
 MESHES = {"triangle": ((4, 8, 10, 12, 16, 20), (4, 8, 12)), "edge": ((4, 8, 12), (4, 8, 12))}
 QUICK = {"triangle": ((4, 8), (8,)), "edge": ((4,), (4,))}
+PANELS = (  # (row key, theory key, its reference lines {label: theory key}, y label, title)
+    ("deflection", "delta_t", {"δ_A (T&G, axis fixed at the wall)": "delta_eb",
+                               "δ_B (T&G, section fixed at the wall)": "delta_b"},
+     "tip deflection / δ_T", "static tip deflection (dynamic relaxation)"),
+    ("frequency", "f_t", {"Euler–Bernoulli f_EB": "f_eb"}, "first frequency / f_T",
+     "first natural frequency (undamped, fitted)"))
 
 
 def mode_ratio() -> float:
@@ -150,12 +155,6 @@ def natural_frequency(cells, diagonal="alternate", model="linear", periods=3.0,
     return *fit_frequency(t, u, guess), (t, u)
 
 
-def richardson(ny, values):
-    """Limit of values ≈ v∞ + C/n_y² (least squares over the given meshes)."""
-    basis = np.column_stack([np.ones(len(ny)), 1.0 / np.asarray(ny, float) ** 2])
-    return float(np.linalg.lstsq(basis, np.asarray(values), rcond=None)[0][0])
-
-
 def plot(rows, th, limits, path):
     """Deflection and frequency over the meshes, as ratios to theory and as errors (log-log)."""
     fig, axes = harness.figure(1, 3, figsize=(15, 4.8))
@@ -167,29 +166,24 @@ def plot(rows, th, limits, path):
         if not sel:
             continue
         ny = np.array([r["ny"] for r in sel])
-        ratios = [np.array([r[key] / th[ref] for r in sel])
-                  for key, ref in (("deflection", "delta_t"), ("frequency", "f_t"))]
+        ratios = [np.array([r[key] / th[ref] for r in sel]) for key, ref, *_ in PANELS]
         for ax, y in zip(axes, ratios):
-            ax.plot(ny, y, marker=marker, color=color, ls=ls, label=f"{scheme}, {model}, {diagonal}")
-        for y, what, m, style in zip(ratios, ("deflection", "frequency"), "os", ("-", "--")):
+            ax.plot(ny, y, marker=marker, color=color, ls=ls,
+                    label=f"{scheme}, {model}, {diagonal}")
+        for y, (what, *_), m, style in zip(ratios, PANELS, "os", ("-", "--")):
             if model == "linear":
                 axes[2].loglog(ny, 100 * np.abs(y - 1), marker=m, color=color, ls=style,
                                label=f"{what}, {scheme}, {diagonal}")
     ny = np.array([4, 20])
     axes[2].loglog(ny, 12.6 * (ny / 4.0) ** -2, "k:", lw=0.8, label="slope −2")
     axes[2].axhline(1.0, color="0.5", lw=0.8)
-    refs = ({"δ_A (T&G, axis fixed at the wall)": th["delta_eb"] / th["delta_t"],
-             "δ_B (T&G, section fixed at the wall)": th["delta_b"] / th["delta_t"]},
-            {"Euler–Bernoulli f_EB": th["f_eb"] / th["f_t"]})
-    names = (("tip deflection / δ_T", "static tip deflection (dynamic relaxation)"),
-             ("first frequency / f_T", "first natural frequency (undamped, fitted)"))
-    for key, (ax, ref, (name, title)) in enumerate(zip(axes, refs, names)):
+    for i, (ax, (_, ref, lines, name, title)) in enumerate(zip(axes, PANELS)):
         ax.axhspan(0.99, 1.01, color="0.9", label="±1 %")
         ax.axhline(1.0, color="k", lw=0.8)
-        for (label, value), ls in zip(ref.items(), ("--", "-.")):
-            ax.axhline(value, color="0.4", ls=ls, lw=0.8, label=label)
+        for (label, key), ls in zip(lines.items(), ("--", "-.")):
+            ax.axhline(th[key] / th[ref], color="0.4", ls=ls, lw=0.8, label=label)
         if ("triangle", "linear") in limits:
-            ax.axhline(limits["triangle", "linear"][key], color="k", ls=":", lw=1.2,
+            ax.axhline(limits["triangle", "linear"][i], color="k", ls=":", lw=1.2,
                        label="mesh limit (Richardson, triangle, linear)")
         ax.set(ylabel=name, title=title)
     axes[2].set_title("|error| against δ_T and f_T [%] (linear)")
@@ -202,6 +196,12 @@ def plot(rows, th, limits, path):
     fig.suptitle(f"Cantilever L/h = {LENGTH / HEIGHT:.0f}, plane strain, end traction "
                  f"{abs(TRACTION):g} Pa, float64")
     harness.save(fig, path)
+
+
+def richardson(ny, values):
+    """Limit of values ≈ v∞ + C/n_y² (least squares over the given meshes)."""
+    basis = np.column_stack([np.ones(len(ny)), 1.0 / np.asarray(ny, float) ** 2])
+    return float(np.linalg.lstsq(basis, np.asarray(values), rcond=None)[0][0])
 
 
 def beam_row(scheme, model, diagonal, ny, th) -> dict:
@@ -240,11 +240,11 @@ def main(argv=None):
                (scheme, model, "alternate")][-3:]
         if len(sel) == 3:
             ny = [r["ny"] for r in sel]
-            d, f = (richardson(ny, [r[key] for r in sel]) for key in ("deflection", "frequency"))
-            limits[scheme, model] = (d / th["delta_t"], f / th["f_t"])
+            d, f = (richardson(ny, [r[key] for r in sel]) / th[ref] for key, ref, *_ in PANELS)
+            limits[scheme, model] = (d, f)
             print(f"{scheme} {model}: mesh limit (Richardson in 1/n_y², alternate n_y = "
-                  f"{ny}): δ∞/δ_T − 1 = {100 * (d / th['delta_t'] - 1):+.2f} %, "
-                  f"f∞/f_T − 1 = {100 * (f / th['f_t'] - 1):+.2f} %")
+                  f"{ny}): δ∞/δ_T − 1 = {100 * (d - 1):+.2f} %, "
+                  f"f∞/f_T − 1 = {100 * (f - 1):+.2f} %")
     harness.write_csv(args.out / "beam.csv", rows)
     plot(rows, th, limits, args.out / "beam.png")
     print(f"wrote {args.out / 'beam.csv'}, {args.out / 'beam.png'}")

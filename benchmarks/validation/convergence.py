@@ -77,54 +77,39 @@ def static_scene(problem: str, n: int, dt: float = 1e-3, tolerance: float = 1e-7
             **load}
 
 
-def static_probe(problem: str, n: int, dt_coarse: tuple[int, float], tolerance: float = 1e-7,
-                 check_every: int = 200, **kind) -> tuple[float, int]:
-    """Probe u_y [m] at rest and the steps taken (``kind``: scheme, diagonal). The step is 0.8 ×
-    the critical step, which scales exactly as 1/n on these self-similar meshes: computed once on
-    a coarse mesh ``dt_coarse = (n0, dt_crit(n0))`` (power iteration is slow on fine meshes)."""
-    n0, crit0 = dt_coarse
-    sim = Simulation(parse_scene(static_scene(problem, n, 0.8 * crit0 * n0 / n, tolerance,
-                                              **kind)), "cpu")
-    best, stalled = np.inf, 0
-    while True:
-        sim.step(check_every)
-        frame = sim.diagnostics()
-        if sim.at_rest(frame, tolerance):
-            return frame.probe_uy, sim.step_count
-        r = sim.residual()
-        best, stalled = (r, 0) if r < 0.5 * best else (best, stalled + 1)
-        if stalled > 50:  # the float64 round-off floor of the residual is above the tolerance
-            raise RuntimeError(f"{problem} n = {n}: residual stalls at {r:.2g} > {tolerance:g}")
-
-
 def orders(values) -> np.ndarray:
     """Observed orders log₂|v_{i} − v_{i+1}| / |v_{i+1} − v_{i+2}| of a sequence refined by 2."""
     d = np.abs(np.diff(np.asarray(values, dtype=float)))
     return np.log2(d[:-1] / d[1:])
 
 
-def richardson(values) -> float:
-    """Limit from the three last values of a sequence refined by 2, with their observed order."""
-    p = orders(values[-3:])[0]
-    return values[-1] + (values[-1] - values[-2]) / (2**p - 1)
-
-
-def space_study(problem: str, levels, scheme: str = "triangle",
-                diagonal: str | None = None) -> list[dict]:
-    """Rows of the probe u_y at rest on each level n, the Richardson limit of the last three,
+def space_study(problem: str, levels, scheme: str = "triangle", diagonal: str | None = None,
+                tolerance: float = 1e-7, check_every: int = 200) -> list[dict]:
+    """Rows of the probe u_y [m] at rest on each level n, the Richardson limit of the last three,
     the error against it and the observed orders (``problem`` with ``scheme`` and ``diagonal``,
-    default the problem's own)."""
+    default the problem's own). The step is 0.8 × the critical step, which scales exactly as 1/n
+    on these self-similar meshes: computed once on the coarsest (power iteration is slow on the
+    finest)."""
     kind = dict(scheme=scheme, diagonal=diagonal or PROBLEMS[problem][7])
-    crit = (levels[0], critical_step(static_scene(problem, levels[0], **kind)))
-    rows = []
+    n0, rows = levels[0], []
+    crit0 = critical_step(static_scene(problem, n0, **kind))
     for n in levels:
-        uy, steps = static_probe(problem, n, crit, **kind)
+        scene = static_scene(problem, n, 0.8 * crit0 * n0 / n, tolerance, **kind)
+        sim, best, stalled = Simulation(parse_scene(scene), "cpu"), np.inf, 0
+        while True:
+            sim.step(check_every)
+            if sim.at_rest(frame := sim.diagnostics(), tolerance):
+                break
+            r = sim.residual()
+            best, stalled = (r, 0) if r < 0.5 * best else (best, stalled + 1)
+            if stalled > 50:  # the float64 round-off floor of the residual is above the tolerance
+                raise RuntimeError(f"{problem} n = {n}: residual stalls at {r:.2g} > {tolerance:g}")
         rows.append({"study": f"space:{problem}", **kind, "n": n,
                      "h": PROBLEMS[problem][1] / (PROBLEMS[problem][2][1] * n),
-                     "steps": steps, "probe_uy": uy})
-    values = [r["probe_uy"] for r in rows]
-    limit = richardson(values)
-    for row, order in zip(rows, np.concatenate([[np.nan, np.nan], orders(values)])):
+                     "steps": sim.step_count, "probe_uy": frame.probe_uy})
+    u = [r["probe_uy"] for r in rows]
+    limit = u[-1] + (u[-1] - u[-2]) / (2 ** orders(u[-3:])[0] - 1)  # Richardson, observed order
+    for row, order in zip(rows, np.concatenate([[np.nan, np.nan], orders(u)])):
         row.update(reference=limit, error=abs(row["probe_uy"] - limit), order=order)
     return rows
 
@@ -162,12 +147,11 @@ def plot(space: dict, times: dict, path):
     fig, axes = harness.figure(1, 3, figsize=(16, 4.6))
     from matplotlib.ticker import NullFormatter
 
-    colours = {("triangle", "right"): "C0", ("triangle", "alternate"): "C1",
-               ("edge", "right"): "C2", ("edge", "alternate"): "C3"}
     for ax, problem in zip(axes, PROBLEMS):
-        for (scheme, diagonal), rows in ((k[1:], v) for k, v in space.items() if k[0] == problem):
+        series = [(k[1:], rows) for k, rows in space.items() if k[0] == problem]
+        for i, ((scheme, diagonal), rows) in enumerate(series):  # the order of SERIES
             h, e = (np.array([r[key] for r in rows[:-1]]) for key in ("h", "error"))
-            ax.loglog(h[e > 0], e[e > 0], marker="o", color=colours[scheme, diagonal],
+            ax.loglog(h[e > 0], e[e > 0], marker="o", color=f"C{i}",
                       label=f"{scheme}, {diagonal} (last order {rows[-1]['order']:.2f})")
         ax.loglog(h, e[-1] * (h / h[-1]) ** 2, "k:", lw=0.8)
         ax.set(xlabel="cell size h [m]", ylabel="|u_h − u∞| at the probe [m]",

@@ -108,10 +108,7 @@ def main(argv=None):
               f"{r['error'] * 100:+7.2f}% {r['order']:6.2f} {r['seconds']:9.3f}")
     harness.write_csv(args.out / "cook.csv", rows,
                       ["scheme", "n", "triangles", "uy", "error", "order", "seconds", "restep"])
-    try:
-        plot(rows, args.out / "cook.png")
-    except ImportError:
-        print("(no matplotlib: cook.png skipped)")
+    plot(rows, args.out / "cook.png")
     print(f"wrote {args.out / 'cook.csv'}")
 
 

@@ -28,19 +28,17 @@ import pareto  # noqa: E402
 def main(argv=None):
     p = harness.parser(__doc__, quick="coarse meshes and few candidates (minutes)", out="docs")
     p.add_argument("--no-pareto", action="store_true", help="skip the speed–accuracy study")
-    a = p.parse_args(sys.argv[1:] if argv is None else argv)
+    a = p.parse_args(argv)
     shared = (["--quick"] if a.quick else []) + ["--out", str(a.out)]
-    device = ["--device", a.device]
-    plan = [] if a.device.startswith("cuda") else [(m, shared) for m in (beam, convergence,
-                                                                          energy, cook)]
-    plan += [(csm3, shared + device)] + ([] if a.no_pareto else [(pareto, shared + device)])
+    cpu_only = [] if a.device.startswith("cuda") else [beam, convergence, energy, cook]
+    timed = [csm3] if a.no_pareto else [csm3, pareto]  # wall times depend on the device
+    plan = [(m, shared) for m in cpu_only] + [(m, shared + ["--device", a.device]) for m in timed]
     total = time.perf_counter()
     for module, args in plan:
-        start = time.perf_counter()
-        print(f"== {Path(module.__file__).name} {' '.join(args)}", flush=True)
+        start, name = time.perf_counter(), Path(module.__file__).name
+        print(f"== {name} {' '.join(args)}", flush=True)
         module.main(args)
-        print(f"== {Path(module.__file__).name}: {time.perf_counter() - start:.0f} s\n",
-              flush=True)
+        print(f"== {name}: {time.perf_counter() - start:.0f} s\n", flush=True)
     print(f"== all: {(time.perf_counter() - total) / 60:.1f} min")
 
 
