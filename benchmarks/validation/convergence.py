@@ -85,11 +85,10 @@ def orders(values) -> np.ndarray:
 
 def space_study(problem: str, levels, scheme: str = "triangle", diagonal: str | None = None,
                 tolerance: float = 1e-7, check_every: int = 200) -> list[dict]:
-    """Rows of the probe u_y [m] at rest on each level n, the Richardson limit of the last three,
-    the error against it and the observed orders (``problem`` with ``scheme`` and ``diagonal``,
-    default the problem's own). The step is 0.8 × the critical step, which scales exactly as 1/n
-    on these self-similar meshes: computed once on the coarsest (power iteration is slow on the
-    finest)."""
+    """Rows of the probe u_y [m] at rest on each level n (``diagonal`` default: the problem's), the
+    Richardson limit of the last three, the error against it and the observed orders. The step
+    is 0.8 × the critical step, which scales exactly as 1/n on these self-similar meshes: found
+    once on the coarsest (power iteration is slow on the finest)."""
     kind = dict(scheme=scheme, diagonal=diagonal or PROBLEMS[problem][7])
     n0, rows = levels[0], []
     crit0 = critical_step(static_scene(problem, n0, **kind))

@@ -23,8 +23,7 @@ import harness  # noqa: E402
 REFERENCE = 23.96  # vertical displacement of (48, 52), the literature's converged value
 POINT = (48.0, 52.0)
 YOUNG, POISSON, SHEAR = 1.0, 1.0 / 3.0, 1.0 / 16.0  # [Pa], [-], [Pa]: a resultant of 1 N/m
-DT = 1.0e6  # [s]: a static step (inertia negligible)
-DENSITY = 1.0e-12  # [kg/m³]
+DT, DENSITY = 1.0e6, 1.0e-12  # [s], [kg/m³]: a static step (inertia negligible)
 LEVELS, QUICK_LEVELS, SCHEMES = (2, 4, 8, 16, 32, 64), (2, 4, 8, 16), ("triangle", "edge")
 
 

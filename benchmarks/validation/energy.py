@@ -27,9 +27,8 @@ from convergence import fitted_slope, samples  # noqa: E402
 SCENES = {"free_compressed": 0.0, "traction_release": 0.25}  # scene: start of the window [s]
 RELEASE = 0.2  # traction_release: the traction stops here [s]
 DURATION, SAMPLE = 2.0, 1e-3  # [s]
-DTS = (1e-3, 5e-4, 2.5e-4, 1.25e-4, 6.25e-5)
+DTS, DT_FIXED = (1e-3, 5e-4, 2.5e-4, 1.25e-4, 6.25e-5), 2.5e-4  # [s]
 REFINE = (1, 2, 4, 8)  # cells = 14k × 4k
-DT_FIXED = 2.5e-4
 WHAT = {"dt": "vs Δt (14 × 4)", "h": "vs h (Δt = 0.25 ms)", "both": "vs h with Δt ∝ h"}
 
 
@@ -90,22 +89,20 @@ def plot_energies(scene_name: str, path: Path):
             axes[0].plot(t, h[:, col], color=color, lw=1.0, label=label)
     running = np.cumsum(h[:, 5]) / np.arange(1, len(t) + 1)
     axes[0].plot(t, running, color="orange", lw=1.5, label="running mean of total")
-    if scene_name == "traction_release":
-        axes[0].axvline(RELEASE, color="r", ls="--", lw=1, label=f"release, t = {RELEASE} s")
-    axes[0].set(ylabel="energy [J]", title=f"{scene_name} (14 × 4 cells, Δt = 1 ms, float64)")
-    axes[0].legend(fontsize=8, loc="best")
     for k, color in ((1, "k"), (2, "C3"), (4, "C0")):  # the seed's Fig. 18: the band shrinks
         hk = h if k == 1 else history(scene_name, 1e-3 / k, k)
         axes[1].plot(hk[:, 0], hk[:, 5] - hk[0, 5], color=color, lw=0.9,
                      label=f"{14 * k} × {4 * k} cells, Δt = {1 / k:g} ms, min det F "
                            f"{hk[:, 6].min():.2f}")
     if scene_name == "traction_release":
+        axes[0].axvline(RELEASE, color="r", ls="--", lw=1, label=f"release, t = {RELEASE} s")
         axes[1].axvline(RELEASE, color="r", ls="--", lw=1)
+    axes[0].set(ylabel="energy [J]", title=f"{scene_name} (14 × 4 cells, Δt = 1 ms, float64)")
     axes[1].set(ylabel="total − total(0) [J]",
                 title="total energy: mesh and step refined together")
-    axes[1].legend(fontsize=8)
     for ax in axes:
         ax.set_xlabel("time [s]")
+        ax.legend(fontsize=8)  # loc "best"
         ax.grid(alpha=0.3)
     harness.save(fig, path)
 
