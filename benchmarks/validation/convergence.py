@@ -128,10 +128,9 @@ def time_study(steps=TIME_STEPS, dt_ref=DT_REF, t_end=T_END, scene="cantilever_t
     ref = 2 * probe_at(scene, dt_ref, t_end, scheme) - probe_at(scene, 2 * dt_ref, t_end, scheme)
     rows = [{"study": f"time:{scene}", "scheme": scheme, "dt": dt,
              "probe_uy": probe_at(scene, dt, t_end, scheme), "reference": ref} for dt in steps]
-    errors = [abs(r["probe_uy"] - ref) for r in rows]
     for i, row in enumerate(rows):
-        row["error"] = errors[i]
-        row["order"] = np.nan if i == 0 else np.log2(errors[i - 1] / errors[i])
+        row["error"] = abs(row["probe_uy"] - ref)
+        row["order"] = np.nan if i == 0 else np.log2(rows[i - 1]["error"] / row["error"])
     return rows
 
 
