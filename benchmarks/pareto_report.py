@@ -209,8 +209,7 @@ def by_mesh(rows) -> list[str]:
 # The page's fixed paragraphs (``prose`` puts each on one line).
 CPU = """Timings on the shared 2-core development VM are noisy (other jobs share the cores; expect
 up to 2× between runs); errors are deterministic. The same study on a GPU: `--device cuda` writes
-`pareto_<gpu>.*` (on an H100 [pareto_h100.md](pareto_h100.md), whose present version predates this
-study and awaits that run)."""
+`pareto_<gpu>.*` (on an H100: [pareto_h100.md](pareto_h100.md))."""
 GPU = """Each output frame is one graph launch plus a synchronisation, so the smallest meshes are
 launch-bound."""
 RELATIVE_ERROR = """Relative error: the reference cantilever's RMS probe error over its peak |u|;
