@@ -140,3 +140,43 @@ def test_gpu_driver_records_a_hang_and_a_failure_and_goes_on(tmp_path):
     prec = harness.read_csv(out / "precision_cpu.csv")
     assert len(prec) == 6 and all(float(r["us_per_step"]) > 0 for r in prec)
     assert "step_rate  6x2        resident           failed" in proc.stdout
+
+
+# Results recorded before the harness wrote its header (2026-12-13 to 15; their machines and
+# commands: benchmarks/results/README.md). A file leaves this list when it is regenerated.
+LEGACY_RESULTS = {
+    "benchmarks/results/" + name for name in (
+        "cluster_scaling_cpu_dev2core.csv", "compare_cpu_dev2core.csv", "compare_h100.csv",
+        "implicit_pc_cpu_dev2core.csv", "output_cost_cpu_dev2core.csv", "precision_cost_cpu.csv",
+        "precision_drift.csv", "soak_cpu_dev2core.csv", "startup_cpu_dev2core.csv",
+        "step_rate_cpu_dev2core.csv", "step_rate_cpu_dev2core_resident.csv",
+        "step_rate_cpu_h100_host.csv", "step_rate_h100.csv", "step_rate_h100_atomic.csv",
+        "step_rate_h100_f64.csv", "step_rate_h100_gather.csv", "sweep_rate_cpu_dev2core.csv",
+        "sweep_rate_h100.csv")}
+
+
+def _results_files():
+    return sorted(p for p in list((BENCH / "results").rglob("*.csv")) + list(
+        (ROOT / "docs").glob("*.csv")) + list((ROOT / "docs").glob("*.json")))
+
+
+def test_every_results_file_names_its_machine_warp_commit_and_date():
+    """Each CSV/JSON of results (benchmarks/results/, docs/) carries the harness header, but for
+    the named legacy files, which must still exist and still lack it (else leave the list)."""
+    missing, listed = [], set()
+    for path in _results_files():
+        rel = path.relative_to(ROOT).as_posix()
+        if path.suffix == ".json":
+            keys = set(json.loads(path.read_text()).get("header", {}))
+        else:
+            with open(path) as f:
+                lines = [line for line in f if line.startswith("# ") and ":" in line]
+            keys = {line[2:].split(":", 1)[0] for line in lines}
+        complete = {"device", "warp", "commit", "date"} <= keys
+        if rel in LEGACY_RESULTS:
+            listed.add(rel)
+            assert not complete, f"{rel} has its header now: remove it from LEGACY_RESULTS"
+        elif not complete:
+            missing.append(rel)
+    assert not missing, f"results without device/warp/commit/date: {missing}"
+    assert listed == LEGACY_RESULTS, sorted(LEGACY_RESULTS - listed)
