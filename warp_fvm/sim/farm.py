@@ -59,8 +59,9 @@ MAX_RESULT_BYTES = 2**20  # a variant's result.json
 # under 5 % when the task lasts at least 19 c0 (MIN_TASK_SECONDS, from the highest c0 seen). A
 # variant costs about its triangle-steps / STEP_RATE plus FRAME_SECONDS per output frame
 # (diagnostics, checks, its series row, on the host; 0.15-0.27 ms measured). The CUDA values are
-# estimates, no GPU run was made for them: c0 assumed 0.2 s, the step rate that of a stacked
-# batch on the H100 (sweep_rate_h100.txt), and a batch need not hold more than FILL_TRIANGLES
+# estimates, no farmed GPU run was made for them: c0 assumed 0.2 s, the step rate that of a
+# stacked batch of 3e5 triangles launched on an H200 (1.1e10, benchmarks/results/
+# sweep_rate_h200.csv; resident 2.2e10), and a batch need not hold more than FILL_TRIANGLES
 # triangles to fill one GPU.
 MIN_TASK_SECONDS = {"cpu": 0.7, "cuda": 4.0}  # [s]
 STEP_RATE = {"cpu": 6.0e7, "cuda": 1.0e10}  # [triangle-steps/s]
