@@ -147,7 +147,7 @@ def test_gpu_driver_records_a_hang_and_a_failure_and_goes_on(tmp_path):
 LEGACY_RESULTS = {
     "benchmarks/results/" + name for name in (
         "cluster_scaling_cpu_dev2core.csv", "compare_cpu_dev2core.csv", "compare_h100.csv",
-        "output_cost_cpu_dev2core.csv", "precision_cost_cpu.csv", "precision_drift.csv",
+        "output_cost_cpu_dev2core.csv",
         "step_rate_cpu_h100_host.csv", "step_rate_h100.csv", "step_rate_h100_atomic.csv",
         "step_rate_h100_f64.csv", "step_rate_h100_gather.csv", "sweep_rate_h100.csv")}
 
