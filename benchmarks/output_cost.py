@@ -2,7 +2,7 @@
 without USD and VTU, the streamed USD writer against the frame count, and energy.png of a long
 series.
 
-Each measurement runs in a fresh Python process (peak memory: its ``ru_maxrss``).
+Each measurement runs in a fresh Python process (peak memory: its VmHWM, ``_peak_mb``).
 * ``run``: a whole CPU run of ``free_compressed`` on 100 × 50 cells (10,000 triangles), dt =
   4e-4 s, 10,000 steps, a frame every 10 or every step (1,001 or 10,001 frames), for each output
   set: none (series.csv only), USD, VTU raw, VTU zlib. ``total`` is the process's wall time
@@ -43,7 +43,14 @@ WRITER_ROW = ("| {study} | {frames:,} | {outputs} | {loop_s:.2f} | {ms_per_frame
 
 
 def _peak_mb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    """This process's peak resident memory [MB]: VmHWM where /proc has it (Linux), which a new
+    program starts afresh, unlike ``ru_maxrss``, which keeps the parent's peak across exec (a
+    child of a 170 MB parent would read at least 170 MB)."""
+    try:
+        with open("/proc/self/status") as f:
+            return next(int(line.split()[1]) for line in f if line.startswith("VmHWM")) / 1024.0
+    except (OSError, StopIteration):
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def child_run(spec: dict) -> dict:

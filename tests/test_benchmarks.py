@@ -4,6 +4,8 @@ own writer. Timings themselves are never asserted: only how often the loop calls
 
 import ast
 import json
+import os
+import subprocess
 import sys
 from pathlib import Path
 
@@ -122,7 +124,6 @@ def test_gpu_driver_records_a_hang_and_a_failure_and_goes_on(tmp_path):
     """benchmarks/cuda_all.py on the CPU with tiny sizes: an item made to hang is killed by the
     watchdog and an item made to raise is recorded, each as a failed row naming its figure,
     mesh and variant; the other items and the next figure still run."""
-    import subprocess
 
     out = tmp_path / "cuda"
     proc = subprocess.run(
@@ -147,7 +148,6 @@ def test_gpu_driver_records_a_hang_and_a_failure_and_goes_on(tmp_path):
 LEGACY_RESULTS = {
     "benchmarks/results/" + name for name in (
         "cluster_scaling_cpu_dev2core.csv", "compare_cpu_dev2core.csv", "compare_h100.csv",
-        "output_cost_cpu_dev2core.csv",
         "step_rate_cpu_h100_host.csv", "step_rate_h100.csv", "step_rate_h100_atomic.csv",
         "step_rate_h100_f64.csv", "step_rate_h100_gather.csv", "sweep_rate_h100.csv")}
 
@@ -177,3 +177,19 @@ def test_every_results_file_names_its_machine_warp_commit_and_date():
             missing.append(rel)
     assert not missing, f"results without device/warp/commit/date: {missing}"
     assert listed == LEGACY_RESULTS, sorted(LEGACY_RESULTS - listed)
+
+
+def test_a_child_measures_its_own_peak_memory_not_its_parents():
+    """output_cost's children report their own peak (VmHWM), not the parent's: ``ru_maxrss``
+    survives exec, so a child of a large parent read the parent's peak as its own."""
+    import pytest
+
+    if not Path("/proc/self/status").exists():
+        pytest.skip("needs /proc (Linux)")
+    ballast = bytearray(256 * 1024 * 1024)
+    ballast[::4096] = b"\x01" * len(ballast[::4096])  # touch every page: 256 MB resident
+    code = "import output_cost; print(output_cost._peak_mb())"
+    out = subprocess.run([sys.executable, "-c", code], cwd=BENCH, capture_output=True, text=True,
+                         check=True, env={**__import__("os").environ, "PYTHONPATH": str(BENCH)})
+    assert float(out.stdout.split()[-1]) < 128, out.stdout
+    del ballast
