@@ -38,8 +38,9 @@ def synced(step, device):
 def time_batches(batches: dict, repeats: int = 5, *, warmup: int = 1, min_seconds: float = 0.0,
                  best: bool = False) -> dict:
     """{name: wall time of one call [s]} of each batch (module docstring), ≥ 1 timed round."""
-    for batch in [b for b in batches.values() for _ in range(warmup)]:
-        batch()
+    for batch in batches.values():
+        for _ in range(warmup):
+            batch()
     times = {name: [] for name in batches}
     start = time.perf_counter()
     for rounds in itertools.count(1):
@@ -59,7 +60,8 @@ def time_batch(batch, repeats: int = 5, **options) -> float:
 
 
 def rate_fields(seconds_per_step: float, triangles: int) -> dict:
-    """CSV fields of a step time [s]: seconds_, steps_ and triangle_steps_per_second."""
+    """CSV fields of a step time [s]: seconds_per_step, steps_per_second and
+    triangle_steps_per_second."""
     return dict(seconds_per_step=seconds_per_step, steps_per_second=1 / seconds_per_step,
                 triangle_steps_per_second=triangles / seconds_per_step)
 

@@ -279,9 +279,7 @@ def main(argv=None) -> None:
     rows = []
     for nx, ny in meshes:
         for alpha in alphas:
-            r = run(nx, ny, alpha)
-            r["uy_amplitude_vs_ref"] = r["uy_amplitude"] / ref["uy_amplitude"] - 1.0
-            r["frequency_vs_ref"] = r["frequency"] / ref["frequency"] - 1.0
+            r = study.versus_ref(run(nx, ny, alpha), ref)
             rows.append(r)
             print(f"{r['cells']:6s} α {alpha:<5g} dt {r['dt']:.3e} s: u_y {1e3 * r['uy_mean']:.3f}"
                   f" ± {1e3 * r['uy_amplitude']:.3f} mm ({100 * r['uy_amplitude_vs_ref']:+.2f} %),"

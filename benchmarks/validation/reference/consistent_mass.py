@@ -169,9 +169,7 @@ def main(argv=None) -> None:
     rows = []
     for scheme, nx, ny in QUICK if a.quick else CONFIGS:
         for alpha in alphas:
-            r = run(scheme, nx, ny, alpha)
-            r["uy_amplitude_vs_ref"] = r["uy_amplitude"] / ref["uy_amplitude"] - 1.0
-            r["frequency_vs_ref"] = r["frequency"] / ref["frequency"] - 1.0
+            r = study.versus_ref(run(scheme, nx, ny, alpha), ref)
             rows.append(r)
             print(f"{scheme:8s} {r['cells']:6s} {r['mass']:10s} dt {r['dt']:.3e} s: u_y "
                   f"{1e3 * r['uy_mean']:.3f} ± {1e3 * r['uy_amplitude']:.3f} mm "

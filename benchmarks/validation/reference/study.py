@@ -135,6 +135,13 @@ def ours(configs, device: str, repeat: int) -> list[dict]:
     return rows
 
 
+def versus_ref(row: dict, ref: dict) -> dict:
+    """``row`` with ``uy_amplitude_vs_ref`` and ``frequency_vs_ref``: its ratios to ``ref``
+    minus 1."""
+    return dict(row, **{f"{k}_vs_ref": row[k] / ref[k] - 1.0
+                        for k in ("uy_amplitude", "frequency")})
+
+
 def compare(rows: list[dict], ref: dict) -> list[dict]:
     """The rows with their amplitude and frequency errors against ``ref`` and the paper."""
     out = []
