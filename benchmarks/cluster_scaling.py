@@ -1,22 +1,13 @@
 """Variants/s of a farmed sweep against the number of Dask workers, and the overhead per task
-(docs/scaling.md).
+(docs/scaling.md explains each part and the batch-size rule).
 
-Variants: ``cantilever_traction`` (float32, series.csv only, no USD) on --cells cells for
---duration s (dt = 5e-4 s, a frame every 10), Young's moduli spread over 1e5..2e5 Pa; each worker
-of a local cluster (``warp_fvm.sim.cluster.connect``) is one process with one device (a CPU core,
-or a GPU with ``--device cuda``).
-0. per variant: the client's expansion time and pickled size, and the bytes of its folder.
-1. a no-op task's round trip on 1 worker (median of 100), and the rate of 1000 submitted at once.
-2. one task at a time on 1 worker: c0, the fixed cost of a task (round trip, stacking, graph
-   capture, files), is a task of one variant of one step; c1 = (t(b) - c0) / b at the largest b
-   of --batch-sizes; c0 < 5 % of a task when c1 b >= 19 c0. With a frame every 10 and every 50
-   steps: their difference is the host cost of one output frame of one variant.
-3. --variants in batches of --batch on W workers for each W of --workers (warmed up first; the
-   configurations take turns), and in this process without Dask (``farm.run_local``).
-4. where the host time of a batch goes (cProfile, one batch of 16 in this process).
-Times are the best of --repeats (the least disturbed on a shared machine). Writes one CSV
-(columns: part, device, workers, batch, variants, seconds, variants_per_second,
-triangle_steps_per_second, note).
+Variants: ``cantilever_traction`` (float32, series.csv only) on --cells cells for --duration s
+(dt = 5e-4 s, a frame every 10), Young's moduli 1e5..2e5 Pa; a local cluster's worker is one
+process with one device (a CPU core, or a GPU with ``--device cuda``). Parts: 0. the client's
+cost of a variant; 1. a no-op task's round trip and rate; 2. the fixed cost c0 of a task (one
+variant, one step) and c1 per variant (frames every 10 and every 50 steps); 3. --variants in
+batches of --batch on each W of --workers, and without Dask; 4. cProfile of one batch of 16.
+Times are the best of --repeats. Writes one CSV of all rows.
 """
 
 import cProfile
@@ -39,6 +30,10 @@ OPTIONS = {"--workers": "1,2", "--variants": 64, "--cells": "50x12", "--duration
            "--batch-sizes": "1,2,4,8,16", "--batch": 8, "--repeats": 5}
 PROFILED = {"Frame.row (dataclasses.asdict)": ("diagnostics.py", "row"),  # (file, function)
             **{f"Simulation.{f}": ("simulation.py", f) for f in ("check", "step", "frames")}}
+TASKS = harness.Table(("b", 8, ""), ("client s", 10, ".4f"), ("in task s", 10, ".4f"),
+                      ("(t - c0)/b", 11, ".4f"))
+SCALING = harness.Table(("workers", 8, ""), ("seconds", 8, ".3f"), ("variants/s", 11, ".3g"),
+                        ("tri-steps/s", 12, ".3g"), ("speed-up", 9, ""))
 
 
 def plan(a, out, n, duration=None, batch=None, every=10):
@@ -58,9 +53,7 @@ def noop():
 def dask_costs(farm, count=1000):
     """The median wall time [s] of 100 no-op tasks, each submitted and gathered alone, and no-op
     tasks per second when ``count`` are submitted at once (the scheduler's rate here)."""
-    def submit():
-        return farm.client.submit(noop, pure=False)
-
+    submit = lambda: farm.client.submit(noop, pure=False)  # noqa: E731
     round_trip = harness.time_batch(lambda: submit().result(), 100)
     farm.client.gather([submit() for _ in range(50)])
     t0 = time.perf_counter()
@@ -85,26 +78,23 @@ def host_profile(p, b, device):
 def task_time(farm, p, b, device, repeats):
     """The best of ``repeats`` client wall times [s] of a batch_task of the first ``b`` variants
     of ``p`` (after one that warms the worker up), and its own ``seconds`` in that one."""
-    payload = [(i, *p.variants[i]) for i in range(b)]
-    runs = []
+    payload, runs = [(i, *p.variants[i]) for i in range(b)], []
     for r in range(repeats + 1):
-        out = p.out_dir / f"b{b}_{r}"
-        t0 = time.perf_counter()
+        out, t0 = p.out_dir / f"b{b}_{r}", time.perf_counter()
         got = farm.client.submit(batch_task, payload, str(out), device, False,
                                  pure=False).result()
-        if r:
-            runs.append((time.perf_counter() - t0, got["seconds"]))
+        runs += [(time.perf_counter() - t0, got["seconds"])] if r else []
         assert "error" not in got and len(got["rows"]) == b, got.get("error")
         assert all(r["status"] == "done" for r in got["rows"]), got["rows"][0]["reason"]
         shutil.rmtree(out)
     return min(runs)
 
 
-def folder_bytes(path):
-    return sum(f.stat().st_size for f in Path(path).rglob("*") if f.is_file())
+def folder_kb(path):
+    return sum(f.stat().st_size for f in Path(path).rglob("*") if f.is_file()) / 1e3
 
 
-def print_client_costs(a, tmp, device):
+def client_costs(a, tmp, device):
     """0. what one variant costs the client and the disk: expansion (parse, mesh, checks),
     its pickled (index, scene, overrides) in a task, and its folder (series only; with USD)."""
     t0 = time.perf_counter()
@@ -112,13 +102,12 @@ def print_client_costs(a, tmp, device):
     expand = (time.perf_counter() - t0) / a.variants
     pickled = len(cloudpickle.dumps([(i, *v) for i, v in enumerate(p.variants)])) / a.variants
     run_local(p, device)
-    series_only = folder_bytes(p.folder(0))
+    series_only = folder_kb(p.folder(0))
     p.usd, p.out_dir, p.variants = True, tmp / "costs_usd", p.variants[:1]
     run_local(p, device)
-    print(f"\n0. per variant, on the client: expansion {expand * 1e3:.2f} ms, "
-          f"{pickled / 1e3:.1f} kB pickled in its task; on disk: {series_only / 1e3:.1f} kB "
-          f"(series.csv, run.json, result.json), {folder_bytes(p.folder(0)) / 1e3:.1f} kB with "
-          f"its USD stage")
+    print(f"\n0. per variant, on the client: expansion {expand * 1e3:.2f} ms, {pickled / 1e3:.1f} "
+          f"kB pickled in its task; on disk: {series_only:.1f} kB (series.csv, run.json, "
+          f"result.json), {folder_kb(p.folder(0)):.1f} kB with its USD stage")
 
 
 def main():
@@ -138,8 +127,8 @@ def main():
     print(f"{kind} ({dev.name}; {(h := harness.header(dev))['cores']} cores, {h['cpu']}), "
           f"{a.variants} variants of {a.cells} cells ({scene.mesh.triangle_count} triangles), "
           f"{scene.time.steps} steps: {work:.3g} triangle-steps each, series.csv only")
+    client_costs(a, tmp, str(dev))
     rows = []
-    print_client_costs(a, tmp, str(dev))
 
     def row(part, workers, batch, n, seconds, note=""):
         rows.append(dict(part=part, device=f"{kind}:{dev.name}", workers=workers, batch=batch,
@@ -162,13 +151,12 @@ def main():
         for every, n in frames.items():
             q = plan(a, tmp / f"plan{every}", big, every=every)
             print(f"\n   one batch_task at a time on 1 worker, {n} frames a variant "
-                  f"(best of {a.repeats})")
-            print(f"{'b':>8} {'client s':>10} {'in task s':>10} {'(t - c0)/b':>11}")
+                  f"(best of {a.repeats})\n{TASKS.header()}")
             for b in sizes:
                 seconds, inside = task_time(farm, q, b, kind, a.repeats)
                 per[every, b] = (seconds - c0) / b
                 row("task", 1, b, b, seconds, f"{n} frames; in task {inside:.6g} s")
-                print(f"{b:>8} {seconds:>10.4f} {inside:>10.4f} {per[every, b]:>11.4f}")
+                print(TASKS.row(b, seconds, inside, per[every, b]))
     c1 = per[10, big]
     per_frame = (c1 - per[50, big]) / (frames[10] - frames[50])
     stepping = c1 - frames[10] * per_frame
@@ -176,40 +164,36 @@ def main():
     print(f"\n   c1 = {c1 * 1e3:.2f} ms per variant at b = {big} with {frames[10]} frames, of "
           f"which {per_frame * 1e3:.3f} ms per frame (host: diagnostics, checks, its series "
           f"row) and {stepping * 1e3:.2f} ms the rest ({work / max(stepping, 1e-12):.3g} "
-          f"triangle-steps/s)")
-    print(f"   c0 < 5 % of a task when c1 b >= 19 c0: b >= {bmin:.1f} variants here, a task of "
-          f">= {19 * c0:.2f} s")
+          f"triangle-steps/s)\n   c0 < 5 % of a task when c1 b >= 19 c0: b >= {bmin:.1f} "
+          f"variants here, a task of >= {19 * c0:.2f} s")
     row("fit", 1, big, 0, float("nan"), f"c0={c0:.6g} s, c1={c1:.6g} s/variant, "
         f"per_frame={per_frame:.6g} s, rest={stepping:.6g} s, b_min={bmin:.4g}, "
         f"min_task={19 * c0:.4g} s")
 
     print(f"\n3. {a.variants} variants in batches of {a.batch} (best of {a.repeats}; the "
-          f"auto batch size of this sweep would be {auto_batch_size(p, 1, cuda)} on one slot)")
-    print(f"{'workers':>8} {'seconds':>8} {'variants/s':>11} {'tri-steps/s':>12} {'speed-up':>9}")
+          f"auto batch size of this sweep would be {auto_batch_size(p, 1, cuda)} on one slot)\n"
+          + SCALING.header())
     counts = [int(s) for s in a.workers.split(",")]
     farms = {w: connect(workers=w, cuda=cuda) for w in counts}  # all started, idle until used
-    runs = {0: lambda p: run_local(p, dev)}
     for w, farm in farms.items():
         run_on_cluster(plan(a, tmp / f"warm{w}", 2 * w, 0.01, 1), farm, kind)
-        runs[w] = lambda p, farm=farm: run_on_cluster(p, farm, kind)
-    times = {w: [] for w in runs}
+    times = {w: [] for w in [0, *farms]}  # 0: in this process, no Dask
     for r in range(a.repeats):  # the configurations take turns: each sees the same load
-        for w, run in runs.items():
+        for w, ts in times.items():
             t0 = time.perf_counter()
-            result = run(plan(a, tmp / f"run{w}_{r}", a.variants, batch=a.batch))
-            times[w].append(time.perf_counter() - t0)
+            q = plan(a, tmp / f"run{w}_{r}", a.variants, batch=a.batch)
+            result = run_on_cluster(q, farms[w], kind) if w else run_local(q, dev)
+            ts.append(time.perf_counter() - t0)
             assert result.count("done") == a.variants, [f["reason"] for f in result.failures]
-            shutil.rmtree(tmp / f"run{w}_{r}")
+            shutil.rmtree(q.out_dir)
     for farm in reversed(list(farms.values())):  # last in, first out: log levels restored
         farm.close()
-    base = min(times[counts[0]])
     for w, ts in times.items():
-        seconds = min(ts)
-        row("scaling", w, a.batch, a.variants, seconds,
+        row("scaling", w, a.batch, a.variants, min(ts),
             "in this process, no Dask" if w == 0 else f"median {np.median(ts):.4g} s")
-        print(f"{w or 'no Dask':>8} {seconds:>8.3f} {a.variants / seconds:>11.3g} "
-              f"{a.variants * work / seconds:>12.3g} "
-              f"{'' if w == 0 else f'{base / seconds:>8.2f}x'}")
+        print(SCALING.row(w or "no Dask", min(ts), rows[-1]["variants_per_second"],
+                          rows[-1]["triangle_steps_per_second"],
+                          f"{min(times[counts[0]]) / min(ts):.2f}x" if w else ""))
     total, shares = host_profile(plan(a, tmp / "profile", 16), 16, dev)
     print(f"\n4. one batch of 16 in this process under cProfile: {total:.3f} s; cumulative "
           f"shares (a call includes what it calls): "
