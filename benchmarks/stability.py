@@ -1,14 +1,11 @@
 """Stability study (docs/stability.md): the largest stable time step of each integrator against
 mesh size, implicit methods beyond it, and the StVK failure of seed §6.1.
 
-``limits``: the clamped 3 m × 1.5 m beam (E = 1e5 Pa, ρ = 100 kg/m³, plane strain) on 7×2 …
-56×16 cells, ν = 0.3 and 0.45, from small random vertex velocities; the largest dt at which
---steps steps pass the failure checks, bisected (to 1 %) in [0.2, 3] × the prediction 2/ω_max
-(2√2/ω_max for RK4), ω_max by power iteration on M⁻¹K at rest. ``implicit``: implicit Euler and
-midpoint at 1–100 × the symplectic-Euler limit on 14×4, their probe error against a converged
-explicit reference. ``stvk``: P₁₁(a) at F = diag(a, 1) (seed Fig. 20) and the mean nodal elastic
-force in ``crush``: StVK stops with an inverted triangle, Neo-Hookean completes (Fig. 22).
-
+``limits``: the clamped beam on 7×2 … 56×16 cells, ν = 0.3 and 0.45: the largest dt at which
+--steps steps from small random velocities pass the failure checks, bisected against the
+prediction 2/ω_max (2√2/ω_max for RK4). ``implicit``: implicit Euler and midpoint at 1–100 × the
+symplectic-Euler limit on 14×4 against a converged explicit reference. ``stvk``: P₁₁(a) at
+F = diag(a, 1) (seed Fig. 20) and the mean nodal elastic force in ``crush`` (Fig. 22).
 Writes docs/stability.csv, stability_implicit.csv, stability.png, stress_response.png and
 crush_force.png (``--only`` picks the parts).
 """
@@ -127,8 +124,7 @@ def plot(rows, out):
 
 
 def p11(model: str, a: np.ndarray, lam: float, mu: float) -> np.ndarray:
-    """P₁₁ [Pa] at F = diag(a, 1) for each stretch a, from the law's own ``pk1`` (float64, CPU);
-    lam, mu: Lamé parameters [Pa]."""
+    """P₁₁ [Pa] at F = diag(a, 1) for each stretch a, from the law's ``pk1``; lam, mu [Pa]."""
     F = np.zeros((len(a), 2, 2))
     F[:, 0, 0], F[:, 1, 1] = a, 1.0
     F = wp.array(F, dtype=wp.types.matrix((2, 2), wp.float64), device="cpu")
