@@ -1,25 +1,19 @@
 """What the outputs cost (docs/outputs.md): wall time, peak memory and disk of runs with and
 without USD and VTU, the streamed USD writer against the frame count, and energy.png of a long
-series.
+series; each measurement in a fresh Python process (its peak memory: ``_peak_mb``).
 
-Each measurement runs in a fresh Python process (peak memory: its VmHWM, ``_peak_mb``).
-* ``run``: a whole CPU run of ``free_compressed`` on 100 × 50 cells (10,000 triangles), dt =
-  4e-4 s, 10,000 steps, a frame every 10 or every step (1,001 or 10,001 frames), for each output
-  set: none (series.csv only), USD, VTU raw, VTU zlib. ``total`` is the process's wall time
-  (imports, model, cached kernels, the run), ``loop`` the run loop's (``RunResult.wall_time``),
-  ``ratio`` that over the same frame count without outputs.
-* ``usd_writer``: ``UsdWriter`` alone fed synthetic frames of the same mesh (1k, 10k, 100k
-  frames; ``--quick``: 1k, 10k); "peak − before the writer" includes pxr's libraries (~80 MB).
+* ``run``: ``free_compressed`` on 100 × 50 cells (10,000 triangles), dt = 4e-4 s, 10,000 steps,
+  a frame every 10 or every step, for each output set of ``OUTPUTS``; ``total``: the process's
+  wall time, ``loop``: the run loop's, ``ratio``: that over the same frames without outputs.
+* ``usd_writer``: ``UsdWriter`` alone fed synthetic frames of that mesh (``--quick``: ≤ 10k).
 * ``energy_plot``: drawing energy.png from a series of 10⁵ frames.
-
-Prints one table per study and writes them all to ``OUT/output_cost_<--tag>.csv``.
+Writes every table's rows to ``OUT/output_cost_<--tag>.csv``.
 """
 
 import argparse
 import json
 import os
 import resource
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -44,8 +38,7 @@ WRITER_ROW = ("| {study} | {frames:,} | {outputs} | {loop_s:.2f} | {ms_per_frame
 
 def _peak_mb() -> float:
     """This process's peak resident memory [MB]: VmHWM where /proc has it (Linux), which a new
-    program starts afresh, unlike ``ru_maxrss``, which keeps the parent's peak across exec (a
-    child of a 170 MB parent would read at least 170 MB)."""
+    program starts afresh (``ru_maxrss`` keeps the parent's peak across exec)."""
     try:
         with open("/proc/self/status") as f:
             return next(int(line.split()[1]) for line in f if line.startswith("VmHWM")) / 1024.0
@@ -111,9 +104,8 @@ def child_plot(spec: dict) -> dict:
 
 def measure(kind: str, spec: dict) -> dict:
     """Run one measurement in a fresh process in a scratch folder; adds its disk size [MB]."""
-    folder = Path(tempfile.mkdtemp(prefix="output_cost_"))
-    try:
-        spec = dict(spec, dir=str(folder))
+    with tempfile.TemporaryDirectory(prefix="output_cost_", ignore_cleanup_errors=True) as tmp:
+        spec, folder = dict(spec, dir=tmp), Path(tmp)
         proc = subprocess.run([sys.executable, __file__, "--child", kind, json.dumps(spec)],
                               capture_output=True, text=True, check=False,
                               env=dict(os.environ, PYTHONPATH=str(ROOT)))
@@ -122,8 +114,6 @@ def measure(kind: str, spec: dict) -> dict:
         out = json.loads(proc.stdout.strip().splitlines()[-1])
         out["disk_mb"] = sum(p.stat().st_size for p in folder.rglob("*") if p.is_file()) / 2**20
         return out
-    finally:
-        shutil.rmtree(folder, ignore_errors=True)
 
 
 def interleaved(kind: str, specs: list[dict], repeats: int) -> list[dict]:
@@ -143,16 +133,14 @@ def main() -> None:
     parser.add_argument("--child", nargs=2, metavar=("KIND", "SPEC"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
-        kind, spec = args.child
-        fn = {"run": child_run, "writer": child_writer, "plot": child_plot}[kind]
-        print(json.dumps(fn(json.loads(spec))))
+        child = {"run": child_run, "writer": child_writer, "plot": child_plot}[args.child[0]]
+        print(json.dumps(child(json.loads(args.child[1]))))
         return
 
     rows = []
     print(f"# output cost on {(h := harness.header())['cpu']}, {h['cores']} cores; "
-          "10,000 triangles\n")
-    print("| study | frames | outputs | loop [s] | total [s] | ratio (loop) | peak [MB] | "
-          "peak ratio | disk [MB] |\n" + "|---" * 9 + "|")
+          "10,000 triangles\n\n| study | frames | outputs | loop [s] | total [s] | ratio (loop) "
+          "| peak [MB] | peak ratio | disk [MB] |\n" + "|---" * 9 + "|")
     for every, names in ((10, ["none", "usd", "vtk", "vtk_zlib"]), (1, ["none", "usd"])):
         results = interleaved("run", [{"every": every, "outputs": n} for n in names],
                               args.repeats)
