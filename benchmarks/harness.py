@@ -1,13 +1,8 @@
-"""The one benchmark harness: timing, the results header, CSV/JSON/text writers and paths,
-tables, figures, the command-line options that repeat and the loop over meshes.
-
-``time_batches``: each batch (a callable doing fixed work, e.g. ``synced`` ``sim.step(n)``) is
-called ``warmup`` times untimed (compilation, graph capture), then the batches take turns (so
-machine noise hits them alike) for ``repeats`` rounds and until ``min_seconds`` have passed: the
-median (``best``: minimum) wall time of one call [s]. ``header``: the device and its model, the
-CUDA driver, the CPU model and cores, the Warp, NumPy and Python versions, the git commit and
-the UTC date; leading ``# key: value`` lines of a CSV or text table, a JSON file's ``header``.
-Scripts run as ``python benchmarks/NAME.py``; ``validation/`` ones put this folder on sys.path.
+"""The one benchmark harness: timing, the results header (device and its model, CUDA driver,
+CPU and cores, Warp, NumPy and Python versions, git commit, UTC date: leading ``# key: value``
+lines of a CSV or text table, a JSON file's ``header``), the writers, tables, figures, the
+command-line options that repeat and the loop over meshes. Scripts run as
+``python benchmarks/NAME.py``; ``validation/`` ones put this folder on sys.path.
 """
 
 import argparse
@@ -37,7 +32,10 @@ def synced(step, device):
 
 def time_batches(batches: dict, repeats: int = 5, *, warmup: int = 1, min_seconds: float = 0.0,
                  best: bool = False) -> dict:
-    """{name: wall time of one call [s]} of each batch (module docstring), ≥ 1 timed round."""
+    """{name: median (``best``: minimum) wall time of one call [s]} of each batch (a callable
+    doing fixed work, e.g. ``synced`` ``sim.step(n)``): ``warmup`` untimed calls each, then the
+    batches take turns (machine noise hits them alike), ``repeats`` rounds (≥ 1) and until
+    ``min_seconds`` [s] have passed."""
     for batch in batches.values():
         for _ in range(warmup):
             batch()
@@ -60,8 +58,7 @@ def time_batch(batch, repeats: int = 5, **options) -> float:
 
 
 def rate_fields(seconds_per_step: float, triangles: int) -> dict:
-    """CSV fields of a step time [s]: seconds_per_step, steps_per_second and
-    triangle_steps_per_second."""
+    """The CSV fields of a step time [s]: seconds per step, steps and triangle-steps per second."""
     return dict(seconds_per_step=seconds_per_step, steps_per_second=1 / seconds_per_step,
                 triangle_steps_per_second=triangles / seconds_per_step)
 
@@ -146,9 +143,9 @@ def header(device="cpu") -> dict:
                 date=datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%MZ"))
 
 
-def header_text(device="cpu", prefix: str = "# ") -> str:
-    """The header as ``prefix key: value`` lines."""
-    return "".join(f"{prefix}{k}: {v}\n" for k, v in header(device).items())
+def header_text(device="cpu") -> str:
+    """The header as ``# key: value`` lines."""
+    return "".join(f"# {k}: {v}\n" for k, v in header(device).items())
 
 
 def result_path(name: str, device="cpu", ext: str = "csv", folder: Path | None = None) -> Path:
@@ -244,16 +241,15 @@ def parse_sizes(text: str) -> list[tuple[str, int, int]]:
     return [(label, *(int(s) for s in label.split("x"))) for label in text.split(",")]
 
 
-def parser(doc: str, *, device: bool | list = True, quick: str | None = None,
+def parser(doc: str, *, device: bool = True, quick: str | None = None,
            out: Path | None = None, csv_file: str | None = None, sizes: str | None = None,
            steps: int | None = 200, repeats: int = 5) -> argparse.ArgumentParser:
-    """A parser, help ``doc``, with: ``--device`` (a list: its choices), ``--quick`` (its help),
+    """A parser, help ``doc``, with: ``--device``, ``--quick`` (its help),
     ``--out`` (its default), ``--csv`` (NAME: see ``csv_path``), ``--sizes`` (its default; see
     ``parse_sizes``) with ``--steps`` per batch, ``--repeats`` and ``--min-seconds`` [s]."""
     p = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawTextHelpFormatter)
     if device:
-        p.add_argument("--device", default="cpu", help="Warp device (cpu, cuda, cuda:1, ...)",
-                       choices=device if isinstance(device, list) else None)
+        p.add_argument("--device", default="cpu", help="Warp device (cpu, cuda, cuda:1, ...)")
     if quick:
         p.add_argument("--quick", action="store_true", help=quick)
     if out is not None:
