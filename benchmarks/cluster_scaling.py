@@ -83,7 +83,8 @@ def task_time(farm, p, b, device, repeats):
         out, t0 = p.out_dir / f"b{b}_{r}", time.perf_counter()
         got = farm.client.submit(batch_task, payload, str(out), device, False,
                                  pure=False).result()
-        runs += [(time.perf_counter() - t0, got["seconds"])] if r else []
+        if r:
+            runs.append((time.perf_counter() - t0, got["seconds"]))
         assert "error" not in got and len(got["rows"]) == b, got.get("error")
         assert all(r["status"] == "done" for r in got["rows"]), got["rows"][0]["reason"]
         shutil.rmtree(out)

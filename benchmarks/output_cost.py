@@ -117,9 +117,8 @@ def measure(kind: str, spec: dict) -> dict:
 
 
 def interleaved(kind: str, specs: list[dict], repeats: int) -> list[dict]:
-    """Per spec the fastest of ``repeats`` measurements, taken in turns (spec 1, 2, ..., 1, 2,
-    ...) so that a busy spell of the shared machine does not fall on one spec alone; peak
-    memory is the largest of the repeats."""
+    """Per spec the fastest of ``repeats`` measurements taken in turns (so that a busy spell of
+    the shared machine does not fall on one spec alone), with the largest peak memory."""
     runs = [[measure(kind, spec) for spec in specs] for _ in range(repeats)]
     return [dict(min(rs, key=lambda r: r["loop_s"]), peak_mb=max(r["peak_mb"] for r in rs))
             for rs in zip(*runs)]

@@ -62,12 +62,11 @@ def largest_stable_dt(cells, poisson, method, predicted, steps, seed=0) -> float
     """The largest dt [s] (to 1 %, bisected in [0.2, 3] × ``predicted``) at which ``steps`` steps
     from random vertex velocities (1e-3 m/s) pass the failure checks; NaN if 0.2 × fails."""
     def stable(dt):
-        sc = scene(cells, poisson, method, dt, steps)
-        sim = Simulation(sc, "cpu")
+        sim = Simulation(scene(cells, poisson, method, dt, steps), "cpu")
         v = 1e-3 * np.random.default_rng(seed).standard_normal((sim.model.vertex_count, 2))
         v[sim.model.fixed_mask] = 0.0
         sim.state.v.assign(v.astype(sim.model.precision.state_np))
-        return run_checked(sim, sc.time.output_every)[1] is None
+        return run_checked(sim, sim.scene.time.output_every)[1] is None
 
     lo, hi = 0.2 * predicted, 3.0 * predicted  # log-midpoint 0.77 p: not the prediction itself
     if not stable(lo):
