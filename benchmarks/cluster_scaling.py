@@ -46,14 +46,12 @@ def plan(a, out, n, duration=None, batch=None, every=10):
         f"material.young=[{young}]"], out, usd=False, batch_size=batch)
 
 
-def noop():
-    return None
-
-
 def dask_costs(farm, count=1000):
     """The median wall time [s] of 100 no-op tasks, each submitted and gathered alone, and no-op
     tasks per second when ``count`` are submitted at once (the scheduler's rate here)."""
-    submit = lambda: farm.client.submit(noop, pure=False)  # noqa: E731
+    def submit():
+        return farm.client.submit(lambda: None, pure=False)  # a no-op task
+
     round_trip = harness.time_batch(lambda: submit().result(), 100)
     farm.client.gather([submit() for _ in range(50)])
     t0 = time.perf_counter()
