@@ -1,8 +1,7 @@
-"""The one benchmark harness: timing, the results header (device and its model, CUDA driver,
-CPU and cores, Warp, NumPy and Python versions, git commit, UTC date: leading ``# key: value``
-lines of a CSV or text table, a JSON file's ``header``), the writers, tables, figures, the
-command-line options that repeat and the loop over meshes. Scripts run as
-``python benchmarks/NAME.py``; ``validation/`` ones put this folder on sys.path.
+"""The one benchmark harness: timing, the results header (device and model, CUDA driver, CPU and
+cores, Warp, NumPy, Python, git commit, UTC date: ``# key: value`` lines atop a CSV or text table,
+a JSON file's ``header``), writers, tables, figures, repeated options and the loop over meshes.
+Scripts run as ``python benchmarks/NAME.py``; ``validation/`` ones put this folder on sys.path.
 """
 
 import argparse
@@ -244,9 +243,9 @@ def parse_sizes(text: str) -> list[tuple[str, int, int]]:
 def parser(doc: str, *, device: bool = True, quick: str | None = None,
            out: Path | None = None, csv_file: str | None = None, sizes: str | None = None,
            steps: int | None = 200, repeats: int = 5) -> argparse.ArgumentParser:
-    """A parser, help ``doc``, with: ``--device``, ``--quick`` (its help),
-    ``--out`` (its default), ``--csv`` (NAME: see ``csv_path``), ``--sizes`` (its default; see
-    ``parse_sizes``) with ``--steps`` per batch, ``--repeats`` and ``--min-seconds`` [s]."""
+    """A parser, help ``doc``, with ``--device``, ``--quick`` (its help), ``--out`` (its default),
+    ``--csv`` (NAME: see ``csv_path``), ``--sizes`` (its default; see ``parse_sizes``) with
+    ``--steps`` per batch, ``--repeats`` and ``--min-seconds`` [s]."""
     p = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawTextHelpFormatter)
     if device:
         p.add_argument("--device", default="cpu", help="Warp device (cpu, cuda, cuda:1, ...)")
