@@ -4,14 +4,13 @@ against its peers on the benchmark beam, same mesh, dt and step count, taking tu
 Rows: ``ours`` (``Simulation``, one graph), ``numpy`` (``numpy_baseline``, host CPU), ``newton``
 (``newton_peer``, where importable) and ``floor``: the fewest bytes a step must move, 9 s·V +
 (12 + 5 s)·T for scalar size s [B] (x, v read and written, 1/M read per vertex; 3 int32 indices,
-D0⁻¹ and A_e per triangle; mixed: s = 8 for vertex data, 4 for triangle data), over the ``wp.copy``
-bandwidth 2·size/time [B/s]. A batch: ``steps`` steps (default 4e6 / triangles in [20, 2000],
-even). ``ours/this``: ours' steps/s over the row's (floor row: the share of the floor ours reaches).
+D0⁻¹ and A_e per triangle; mixed: s = 8 for vertex data, 4 for triangle data), over the
+``wp.copy`` bandwidth 2·size/time [B/s]. ``ours/this``: ours' steps/s over the row's (floor: the
+share of the floor ours reaches).
 """
 
 import contextlib
 import functools
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -49,12 +48,6 @@ def copy_bandwidth(device, mib, repeats=10):
     return 2 * src.capacity / harness.time_batch(copy, repeats)
 
 
-def floor_bytes(vertices, triangles, precision="float32"):
-    """Fewest bytes a step must move (module docstring): 9 s V + (12 + 5 s) T."""
-    state, compute = SCALAR_BYTES[precision]
-    return 9 * state * vertices + (12 + 5 * compute) * triangles
-
-
 def measure(device, nx, ny, *, precision="float32", dt=1e-5, steps=None, repeats=5,
             min_seconds=0.0, peers=(), newton=None, bandwidth) -> list[dict]:
     """The CSV rows (ours, peers, floor) of nx × ny cells; ``newton``: newton_peer or None."""
@@ -68,11 +61,13 @@ def measure(device, nx, ny, *, precision="float32", dt=1e-5, steps=None, repeats
         batches["numpy"] = functools.partial(numpy_baseline.NumpyFVM(scene).step, steps)
     if "newton" in peers and newton is not None:
         beam = newton.NewtonBeam(scene, device)
-        batches["newton"], modes["newton"] = harness.synced(lambda: beam.step(steps), device), \
-            beam.mode
+        batches["newton"] = harness.synced(lambda: beam.step(steps), device)
     seconds = {k: t / steps for k, t in harness.time_batches(batches, repeats,
                                                              min_seconds=min_seconds).items()}
-    seconds["floor"] = floor_bytes(verts, tris, precision) / bandwidth
+    if "newton" in batches:
+        modes["newton"] = beam.mode  # after the warm-up: "launches" where capture failed
+    state, compute = SCALAR_BYTES[precision]  # the floor (module docstring)
+    seconds["floor"] = (9 * state * verts + (12 + 5 * compute) * tris) / bandwidth
     if not np.isfinite(sim.positions()).all():
         print(f"warning: {nx}x{ny}: ours ends in a non-finite state (dt too large?)")
     return [dict(**harness.device_fields(device), precision=precision, dt=dt, cells=f"{nx}x{ny}",
@@ -85,18 +80,6 @@ def line(r: dict) -> str:
     return TABLE.row(r["cells"], r["triangles"], r["steps"], r["impl"], r["mode"],
                      *harness.rate_cells(r["seconds_per_step"], r["triangles"]),
                      r["ours_over_this"])
-
-
-def plot(rows, path, title):
-    fig, ax = harness.figure(figsize=(6.4, 4.8))
-    for impl in dict.fromkeys(r["impl"] for r in rows):
-        pts = sorted((r["triangles"], r["seconds_per_step"]) for r in rows if r["impl"] == impl)
-        ax.loglog(*zip(*pts), "--" if impl == "floor" else "o-", label=impl)
-    ax.set(xlabel="triangles", ylabel="wall time per step [s]")
-    ax.set_title(title, fontsize=9)
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
-    harness.save(fig, path)
 
 
 def main():
@@ -121,11 +104,15 @@ def main():
                                  device, nx, ny, precision=a.precision, dt=a.dt, steps=a.steps,
                                  repeats=a.repeats, min_seconds=a.min_seconds, peers=peers,
                                  newton=newton, bandwidth=bandwidth), line)
-    try:
-        plot(rows, png := a.png or harness.csv_path(a, device).with_suffix(".png"), title)
-        print(f"wrote {png}")
-    except ImportError:
-        print("matplotlib not importable: no PNG", file=sys.stderr)
+    fig, ax = harness.figure(figsize=(6.4, 4.8))
+    for impl in dict.fromkeys(r["impl"] for r in rows):
+        pts = sorted((r["triangles"], r["seconds_per_step"]) for r in rows if r["impl"] == impl)
+        ax.loglog(*zip(*pts), "--" if impl == "floor" else "o-", label=impl)
+    ax.set(xlabel="triangles", ylabel="wall time per step [s]")
+    ax.set_title(title, fontsize=9)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    print(f"wrote {harness.save(fig, a.png or harness.csv_path(a, device).with_suffix('.png'))}")
 
 
 if __name__ == "__main__":

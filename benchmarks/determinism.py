@@ -1,8 +1,7 @@
-"""Run-to-run determinism and its cost per assembly mode: ``free_compressed`` (float32, dt = 0.5 ×
-the critical step at rest) run twice per mode, the final positions compared bit for bit; modes
-``atomic`` (float atomics, the default), ``atomic + deterministic`` (Warp's RUN_TO_RUN mode) and
-``gather`` (one fused kernel, fixed summation order). Step time: batches of 100 steps replayed from
-a graph, the first (compiling, capturing) excluded, the median of the others (≥ 1), the faster run.
+"""Run-to-run determinism and its cost per assembly mode (``MODES``): ``free_compressed``
+(float32, dt = 0.5 × the critical step at rest) run twice per mode, the final positions compared
+bit for bit. Step time: 100-step batches replayed from a graph, the first excluded, the median of
+the others (≥ 1), the faster run.
 """
 
 import numpy as np
@@ -12,8 +11,9 @@ from warp_fvm import Simulation, load_scene
 
 TABLE = harness.Table(("mode", 24, ""), ("repeats equal", 14, ""), ("max |dx| [m]", 13, ".3e"),
                       ("us/step", 9, ".2f"))
-MODES = {"atomic": (False, "atomic"), "atomic + deterministic": (True, "atomic"),
-         "gather": (False, "gather")}  # label: (deterministic, assembly)
+MODES = {"atomic": (False, "atomic"),  # label: (deterministic, assembly); float atomics
+         "atomic + deterministic": (True, "atomic"),  # Warp's RUN_TO_RUN mode
+         "gather": (False, "gather")}  # one fused kernel, fixed summation order
 
 
 def run(device, cells, steps, deterministic, assembly, batch=100):

@@ -4,6 +4,7 @@ float64, implicit Euler at dt = 0.01 s (250 × the explicit limit), --steps (10)
 strain scheme (triangle, edge) and ``integrator.preconditioner`` (jacobi, fsai).
 """
 
+import itertools
 import time
 
 import harness
@@ -14,26 +15,21 @@ TABLE = harness.Table(("scheme", 9, ""), ("preconditioner", 15, ""), ("Newton/st
                       ("Krylov/step", 12, ".0f"), ("s/step", 9, ".3f"), ("probe uy [m]", 14, ".8f"))
 
 
-def scene(preconditioner: str, strain: str) -> dict:
-    """``precision.beam_scene`` (unmoved, no probe) as implicit Euler in float64."""
-    d = beam_scene((0.0, 0.0), 1.0)
-    del d["probe"]
-    return dict(d, name="csm_implicit", precision="float64", scheme={"strain": strain},
-                time={"dt": 0.01, "duration": 1.0, "output_every": 1},
-                integrator={"method": "implicit_euler", "max_linear": 20000,
-                            "preconditioner": preconditioner})
-
-
 def main():
     p = harness.parser(__doc__, csv_file="implicit_pc")
     p.add_argument("--steps", type=int, default=10)
     a = p.parse_args()
     device = harness.init_device(a.device)
-    print(f"device {harness.describe(device)}; {a.steps} implicit Euler steps of dt = 0.01 s")
-    print(TABLE.header())
+    print(f"device {harness.describe(device)}; {a.steps} implicit Euler steps of dt = 0.01 s\n"
+          + TABLE.header())
     rows = []
-    for strain, pc in ((s, pc) for s in ("triangle", "edge") for pc in ("jacobi", "fsai")):
-        sim = Simulation(parse_scene(scene(pc, strain)), device)
+    for strain, pc in itertools.product(("triangle", "edge"), ("jacobi", "fsai")):
+        beam = {k: v for k, v in beam_scene((0.0, 0.0), 1.0).items() if k != "probe"}
+        scene = dict(beam, name="csm_implicit", precision="float64", scheme={"strain": strain},
+                     time={"dt": 0.01, "duration": 1.0, "output_every": 1},
+                     integrator={"method": "implicit_euler", "max_linear": 20000,
+                                 "preconditioner": pc})
+        sim = Simulation(parse_scene(scene), device)
         start = time.perf_counter()
         sim.step(a.steps)
         wall, st = (time.perf_counter() - start) / a.steps, sim.solver.stats

@@ -1,12 +1,10 @@
 """NVIDIA Newton as a speed peer: ``SolverSemiImplicit`` on our triangle mesh, elasticity only.
 
-Needs ``newton`` (written against 1.8.0). The model: our vertices (z = 0) and triangles, particle
-masses = our median-dual masses ρ A_i [kg], the fixed side massless and inactive, gravity [m/s²],
-k_mu = μ and k_lambda = λ [Pa], no damping, drag, lift, particle radius (no grid, no contact),
-triangle contact or shapes: a step clears forces, runs the triangle kernel and the integrator.
-Newton's membrane law (Neo-Hookean-like, float32 3D) is not StVK: compare speed, not motion. A
-batch is ``steps`` (even: the states swap back) replayed from a ``wp.ScopedCapture`` graph, plain
-launches where capture fails (the mode says which); warm-up excluded, median of ``repeats``.
+Needs ``newton`` (written against 1.8.0): our vertices (z = 0) and triangles, particle masses
+ρ A_i [kg] (the fixed side massless and inactive), gravity, k_mu = μ and k_lambda = λ [Pa]; no
+damping, drag, lift, particle radius or contact. Newton's membrane law (Neo-Hookean-like, float32
+3D) is not StVK: compare speed, not motion. ``n`` steps (even: the states swap back) replay one
+``wp.ScopedCapture`` graph, or plain launches where capture fails (``mode`` says which).
 """
 
 import newton
@@ -65,14 +63,10 @@ class NewtonBeam:
         else:
             self._launch(n)
 
-    def positions(self):
-        """Particle positions [m], shape [vertex_count, 2] (z dropped)."""
-        return self.state_0.particle_q.numpy()[:, :2].astype(np.float64)
-
 
 def measure(scene, device, steps, repeats, use_graph=True, min_seconds=0.0):
     """(seconds per step [s], mode, final positions finite) for one scene."""
     beam = NewtonBeam(scene, device, use_graph)
     batch = harness.synced(lambda: beam.step(steps), beam.device)
     per_step = harness.time_batch(batch, repeats, min_seconds=min_seconds) / steps
-    return per_step, beam.mode, bool(np.isfinite(beam.positions()).all())
+    return per_step, beam.mode, bool(np.isfinite(beam.state_0.particle_q.numpy()[:, :2]).all())

@@ -10,9 +10,9 @@ The same scheme as warp_fvm (docs/scheme.md), vectorised over triangles and vert
     v ← v + Δt (f/M + g),  x ← x + Δt v                 free vertices only (fixed: 1/M = 0, no g)
 
 Tractions t [Pa] on a side add t·l/2 to each end vertex of each edge while start ≤ n Δt < stop.
-The 2 × 2 algebra is written out on [T] arrays and scattered with ``np.bincount`` (each several
-times faster than batched ``@`` and ``np.add.at``): a fair, not a naive, numpy peer, in the
-scene's precision (float32 or float64; the scatter sums in float64). ``run`` serves the tests.
+A fair, not a naive, peer: the 2 × 2 algebra written out on [T] arrays and scattered by
+``np.bincount`` (several times faster than batched ``@`` and ``np.add.at``), in the scene's
+precision (the scatter sums in float64).
 """
 
 import numpy as np
@@ -33,7 +33,6 @@ class NumpyFVM:
         dm = np.stack([X[T[:, 1]] - X[T[:, 0]], X[T[:, 2]] - X[T[:, 0]]], axis=-1)
         dm_inv = np.linalg.inv(dm)
         self.g = (-area[:, None, None] * dm_inv).astype(s)  # rows g_j, g_k [m], shape [T, 2, 2]
-        # Components as contiguous [T] arrays: 2 × 2 batched matmuls are ~4× slower in numpy.
         self.m = [np.ascontiguousarray(dm_inv[:, a, b], dtype=s) for a in (0, 1) for b in (0, 1)]
         self.gc = [np.ascontiguousarray(self.g[:, a, b]) for a in (0, 1) for b in (0, 1)]
         self.corner_index = np.ascontiguousarray(T.T).ravel()  # all i, then all j, then all k
@@ -50,9 +49,8 @@ class NumpyFVM:
             np.add.at(force, e.T, half)  # both ends of each edge
             self.tractions.append((s.type(tr.start), s.type(tr.stop), force.astype(s)))
         o = np.asarray(scene.origin)
-        x = np.where(fixed[:, None], X, o + np.asarray(scene.stretch) * (X - o))
-        v = np.where(fixed[:, None], 0.0, np.asarray(scene.velocity)[None, :])
-        self.x, self.v = x.astype(s), v.astype(s)
+        self.x = np.where(fixed[:, None], X, o + np.asarray(scene.stretch) * (X - o)).astype(s)
+        self.v = np.where(fixed[:, None], 0.0, np.asarray(scene.velocity)[None, :]).astype(s)
         self.dt, self.step_count = s.type(scene.time.dt), 0
 
     def forces(self, x):

@@ -1,12 +1,10 @@
 """Precision study: energy drift and step cost of float32, mixed and float64 (docs/precision.md).
 
 Drift: the CSM beam (0.35 m × 0.02 m, StVK, μ = 0.5 MPa, ν = 0.4, ρ = 1000 kg/m³, plane strain,
-g = 2 m/s², clamped on the left, 140 × 10 cells) from rest, dt = 1e-5 s (a third of the critical
-step), in place (x 0.25…0.6 m) and moved by (1000 m, −500 m). Per precision (and mixed with a
-float64 force accumulator): the drift of K + U + G [J] against the largest K + U, the round-off
-heat the failure check predicts (``core/roundoff.py``), the final probe u_y [m] and the checks.
-Cost: one explicit step [µs] (graph replay) of the 14 × 4 cantilever and larger rectangles.
-Writes ``<out>_drift.csv``, ``<out>_cost_<device>.csv``, ``<out>_drift.png``; prints both tables.
+g = 2 m/s², clamped on the left, 140 × 10 cells) from rest, dt = 1e-5 s, in place (x 0.25…0.6 m)
+and moved by (1000 m, −500 m): the drift of K + U + G [J] against the largest K + U, the round-off
+heat ``core/roundoff.py`` predicts, the probe u_y [m] and the checks. Cost: one explicit step [µs]
+(graph replay). Writes ``<out>_drift.csv``, ``<out>_cost_<device>.csv``, ``<out>_drift.png``.
 """
 
 import dataclasses
@@ -20,7 +18,10 @@ import harness
 from warp_fvm import Simulation, SimulationFailure, load_scene, parse_scene
 from warp_fvm.core.precision import PRECISIONS as NAMED, Precision
 
-PRECISIONS = ("float32", "mixed", "mixed_acc64", "float64")
+PRECISIONS = {"float32": NAMED["float32"], "mixed": NAMED["mixed"],  # mixed_acc64: float64 sums
+              "mixed_acc64": Precision("mixed_acc64", wp.float64, wp.float32,
+                                       accumulate=wp.float64),
+              "float64": NAMED["float64"]}
 OFFSETS = ((0.0, 0.0), (1000.0, -500.0))
 DRIFT = harness.Table(("precision", -12, ""), ("offset", 14, ""), ("steps", 7, "d"),
                       ("max K+U [J]", 12, ".4g"), ("drift [J]", 11, ".3e"),
@@ -41,18 +42,11 @@ def beam_scene(offset, duration: float, cells=(140, 10)) -> dict:
             "probe": {"point": [0.6 + offset[0], 0.2 + offset[1]]}}
 
 
-def simulation(scene, name: str, device):
-    """``scene``'s Simulation in precision ``name`` (``mixed_acc64``: float64 accumulator)."""
-    precision = (Precision("mixed_acc64", wp.float64, wp.float32, accumulate=wp.float64)
-                 if name == "mixed_acc64" else NAMED[name])
-    return Simulation(dataclasses.replace(scene, precision=precision), device)
-
-
 def drift_row(name: str, offset, duration: float, device: str, cells) -> dict:
-    """One drift run (module docstring; energies [J], u_y [m], wall time [s]) with, for the plot,
-    the change of the total energy ``series`` [J] at each output frame's ``times`` [s]."""
+    """One drift run's CSV row (energies [J], u_y [m], wall time [s]) with, for the plot, the
+    change of the total energy ``series`` [J] at each output frame's ``times`` [s]."""
     scene = parse_scene(beam_scene(offset, duration, cells))
-    sim = simulation(scene, name, device)
+    sim = Simulation(dataclasses.replace(scene, precision=PRECISIONS[name]), device)
     frames, failure = [sim.diagnostics()], ""
     start = time.perf_counter()
     try:
@@ -63,9 +57,8 @@ def drift_row(name: str, offset, duration: float, device: str, cells) -> dict:
     except SimulationFailure as exc:
         failure = str(exc)[:80]
     wall = time.perf_counter() - start
-    series = np.array([f.total for f in frames])
-    series, last = series - series[0], frames[-1]
-    mech = max(f.kinetic + f.elastic for f in frames)
+    series = np.array([f.total for f in frames]) - frames[0].total
+    mech, last = max(f.kinetic + f.elastic for f in frames), frames[-1]
     return {"precision": name, "offset_x": offset[0], "offset_y": offset[1], "steps": last.step,
             "max_k_plus_u": mech, "drift": series[-1], "max_excess": float(np.max(series)),
             "relative_drift": series[-1] / mech,
@@ -78,7 +71,7 @@ def step_cost(name: str, cells, device: str, min_time: float) -> float:
     """Best time of one explicit step [µs] by graph replay of 100-step batches."""
     scene = load_scene("cantilever_traction", [f"mesh.cells={list(cells)}", "time.dt=1e-7",
                                                "time.duration=1.0"])
-    sim = simulation(scene, name, device)
+    sim = Simulation(dataclasses.replace(scene, precision=PRECISIONS[name]), device)
     batch = harness.synced(lambda: sim.step(100), sim.device)  # the warm-up call captures
     return 1e6 * harness.time_batch(batch, 1, min_seconds=min_time, best=True) / 100
 
@@ -99,35 +92,31 @@ def plot(path: Path, rows: list[dict]) -> None:
 
 def main(argv=None) -> None:
     p = harness.parser(__doc__.split("\n")[0], quick="0.3 s of beam time, small meshes")
-    p.add_argument("--skip-drift", action="store_true", help="cost table only (GPU runs)")
     p.add_argument("--sizes", default=None, help="cost meshes as NXxNY,... (default: 14x4,200x50 "
                    "and on CUDA 708x708,1000x1000: 1M and 2M triangles)")
     p.add_argument("--out", type=Path, default=Path("benchmarks/results/precision"))
     a = p.parse_args(argv)
     device = harness.init_device(a.device)
     out = lambda suffix: a.out.with_name(a.out.name + suffix)  # noqa: E731
-    if not a.skip_drift:
-        duration, cells = (0.3, (70, 5)) if a.quick else (3.0, (140, 10))
-        rows = [drift_row(n, o, duration, a.device, cells) for o in OFFSETS for n in PRECISIONS]
-        print(DRIFT.header())
-        for r in rows:
-            print(DRIFT.row(r["precision"], str((r["offset_x"], r["offset_y"])),
-                            *(r[k] for k in DRIFT_KEYS)))
-        columns = [k for k in rows[0] if k not in ("series", "times")]  # those for the plot
-        harness.write_csv(out("_drift.csv"), rows, columns, device=device)
-        plot(out("_drift.png"), rows)
+    duration, cells = (0.3, (70, 5)) if a.quick else (3.0, (140, 10))
+    rows = [drift_row(n, o, duration, a.device, cells) for o in OFFSETS for n in PRECISIONS]
+    print(DRIFT.header())
+    for r in rows:
+        print(DRIFT.row(r["precision"], str((r["offset_x"], r["offset_y"])),
+                        *(r[k] for k in DRIFT_KEYS)))
+    columns = [k for k in rows[0] if k not in ("series", "times")]  # those for the plot
+    harness.write_csv(out("_drift.csv"), rows, columns, device=device)
+    plot(out("_drift.png"), rows)
     sizes = a.sizes or "14x4,200x50" + ("" if a.quick or device.is_cpu else ",708x708,1000x1000")
-    cost = []
-    for label, nx, ny in harness.parse_sizes(sizes):
-        us = {f"{n}_us": step_cost(n, (nx, ny), a.device, 0.2 if a.quick else 1.0)
-              for n in PRECISIONS}
-        cost.append({"cells": label, "triangles": 2 * nx * ny, **us,
-                     "mixed_over_float32": us["mixed_us"] / us["float32_us"]})
     table = harness.Table(("cells", 10, ""), ("triangles", 10, "d"),
                           *((n, 12, ".2f") for n in PRECISIONS), (" mixed/float32", -1, ""))
     print(f"\nstep cost [µs] on {device.name if device.is_cuda else 'cpu'}\n{table.header()}")
-    for r in cost:
-        print(table.row(*list(r.values())[:-1], f" {r['mixed_over_float32']:.2f}"))
+    cost = []
+    for label, nx, ny in harness.parse_sizes(sizes):
+        us = {n: step_cost(n, (nx, ny), a.device, 0.2 if a.quick else 1.0) for n in PRECISIONS}
+        cost.append({"cells": label, "triangles": 2 * nx * ny, **{f"{n}_us": us[n] for n in us},
+                     "mixed_over_float32": us["mixed"] / us["float32"]})
+        print(table.row(label, 2 * nx * ny, *us.values(), f" {us['mixed'] / us['float32']:.2f}"))
     harness.write_csv(out(f"_cost_{'cpu' if device.is_cpu else 'cuda'}.csv"), cost, device=device)
 
 

@@ -1,9 +1,8 @@
-"""The frame pictures of docs/seed.md: the seed report's Figs. 9–16 and 21, made with `warp-fvm run`
-and `warp-fvm render` from the shipped scenes.
+"""The frame pictures of docs/seed.md (the seed report's Figs. 9–16 and 21), made with
+`warp-fvm run` and `warp-fvm render` from the shipped scenes.
 
-``FIGURES``: Figs. 9–12, 13–16 (each picture on its own colour and arrow scales) and 21 (the last
-frame ``crush`` writes before it stops, exit 3), as grids of 2 × 2 pictures of 800 × 480 pixels
-with a 256-colour palette.
+``FIGURES``: grids of 2 × 2 pictures of 800 × 480 pixels with a 256-colour palette, each picture
+on its own colour and arrow scales.
 """
 
 import contextlib
@@ -13,7 +12,6 @@ from pathlib import Path
 
 import harness
 
-ROOT = harness.HERE.parent
 TRACTIONS = ("cantilever_traction", "cantilever_traction_stiff", "cantilever_traction_fine",
              "cantilever_traction_up")
 FIGURES = {  # file: the runs (scene, duration [s] or None: its own, exit code, render selection)
@@ -23,33 +21,25 @@ FIGURES = {  # file: the runs (scene, duration [s] or None: its own, exit code, 
 }
 
 
-def _run(scene: str, out: Path, duration: float | None) -> int:
-    from warp_fvm.cli import main
-
-    args = ["run", scene, "--out", str(out), "--quiet", "--no-plot"]
-    args += [] if duration is None else ["--set", f"time.duration={duration}"]
-    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
-        return main(args)  # crush's expected "simulation failed" line is not news
-
-
-def _grid(images: list[Path], path: Path) -> Path:
+def grid(images: list[Path], path: Path) -> Path:
     """The images side by side, two a row (one: alone), as ``path`` with 256 colours."""
     from PIL import Image
 
     tiles = [Image.open(p).convert("RGB") for p in images]
     (w, h), cols = tiles[0].size, min(2, len(tiles))
-    grid = Image.new("RGB", (cols * w, h * -(-len(tiles) // cols)), "white")
+    image = Image.new("RGB", (cols * w, h * -(-len(tiles) // cols)), "white")
     for i, tile in enumerate(tiles):
-        grid.paste(tile, ((i % cols) * w, (i // cols) * h))
-    grid.quantize(colors=256).save(path, optimize=True)
+        image.paste(tile, ((i % cols) * w, (i // cols) * h))
+    image.quantize(colors=256).save(path, optimize=True)
     return path
 
 
 def main() -> None:
     args = harness.parser(__doc__.split("\n\n")[0], device=False,
-                          out=ROOT / "docs" / "seed").parse_args()
+                          out=harness.HERE.parent / "docs" / "seed").parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     from warp_fvm import quiet, render
+    from warp_fvm.cli import main as cli
     from warp_fvm.io.runfolder import RunFolder
 
     quiet()
@@ -58,10 +48,15 @@ def main() -> None:
         for file, runs in FIGURES.items():
             pictures = []
             for scene, duration, code, which in runs:
-                assert _run(scene, run := Path(tmp) / scene, duration) == code
+                run = Path(tmp) / scene
+                argv = ["run", scene, "--out", str(run), "--quiet", "--no-plot"] + (
+                    [] if duration is None else ["--set", f"time.duration={duration}"])
+                with contextlib.redirect_stdout(io.StringIO()), \
+                        contextlib.redirect_stderr(io.StringIO()):
+                    assert cli(argv) == code  # crush's "simulation failed" line is not news
                 which = which or dict(frames=[RunFolder(run).frame_count - 1])
                 pictures += render(run, **which, out=Path(tmp) / f"{scene}_p")
-            written.append(_grid(pictures, args.out / file))
+            written.append(grid(pictures, args.out / file))
     print("wrote " + ", ".join(str(p) for p in written))
 
 

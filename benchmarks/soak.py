@@ -1,9 +1,7 @@
-"""Soak: many steps of a scene through the full runner, sampling memory (RSS) and energy.
-
-The run writes series.csv every output frame (the USD stage too with --usd: it grows by design)
-but no energy plot (its matplotlib import would count as growth). RSS [MiB] and the wall time [s]
-since the start are sampled --samples times. Prints RSS at the start and end, its growth after the
-first 10% of the run, and the total-energy band (max − min) over the first and last 10% of frames.
+"""Soak: many steps of a scene through the full runner (series.csv every frame, --usd: the USD
+stage too; no plot: its matplotlib import would count as growth), RSS [MiB] and wall time [s]
+sampled --samples times; the RSS growth after the first 10% and the total-energy band (max − min)
+over the first and last 10% of frames.
 """
 
 import resource

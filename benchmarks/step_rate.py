@@ -1,6 +1,5 @@
-"""Steps/s of the explicit StVK step on rectangle meshes, per device: the benchmark beam (no
-outputs) stepped in batches of --steps (replayed as a graph) with each --stepping (resident where
-the mesh fits), warm-up excluded, the median of --repeats (``harness.time_batches``).
+"""Steps/s of the explicit StVK step: the benchmark beam (no outputs) on rectangle meshes, in
+batches of --steps replayed as a graph per --stepping, warm-up excluded, median of --repeats.
 """
 
 import harness

@@ -1,8 +1,6 @@
-"""Aggregate triangle-steps/s of K variants batched (``warp-fvm sweep``) against one by one.
-
-Each (size, K): K benchmark beams with Young's moduli spread over 1e5..2e5 Pa (no outputs), as one
-``stacked_simulation`` (--steps replayed as one graph) and as K ``Simulation``s stepping --steps
-each in turn. Warm-up excluded; median of --repeats. Rate = K × triangles × steps / wall time.
+"""Aggregate triangle-steps/s (K × triangles × steps / wall time) of K variants batched
+(``warp-fvm sweep``) against one by one: K benchmark beams, Young's moduli 1e5..2e5 Pa, as one
+``stacked_simulation`` and as K ``Simulation``s in turn, --steps each; median of --repeats.
 """
 
 import numpy as np
@@ -28,8 +26,7 @@ def measure(device, nx, ny, k, steps, repeats, precision="float32", stepping="au
         return tris * steps / harness.time_batch(step_all, repeats, min_seconds=min_seconds)
 
     batched = rate([stacked_simulation(variants, device, stepping=stepping)])
-    single = rate([Simulation(s, device, stepping=stepping) for s in variants]) if alone \
-        else float("nan")
+    single = rate([Simulation(s, device, stepping=stepping) for s in variants]) if alone else np.nan
     return dict(**harness.device_fields(device), precision=precision, stepping=stepping,
                 cells=f"{nx}x{ny}", variants=k, triangles=tris, steps=steps,
                 batched_triangle_steps_per_second=batched,
