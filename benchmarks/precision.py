@@ -92,8 +92,7 @@ def plot(path: Path, rows: list[dict]) -> None:
 
 def main(argv=None) -> None:
     p = harness.parser(__doc__.split("\n")[0], quick="0.3 s of beam time, small meshes")
-    p.add_argument("--sizes", default=None, help="cost meshes as NXxNY,... (default: 14x4,200x50 "
-                   "and on CUDA 708x708,1000x1000: 1M and 2M triangles)")
+    p.add_argument("--sizes", help="cost meshes NXxNY,... (default 14x4,200x50; CUDA: 1M, 2M too)")
     p.add_argument("--out", type=Path, default=Path("benchmarks/results/precision"))
     a = p.parse_args(argv)
     device = harness.init_device(a.device)

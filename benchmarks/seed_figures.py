@@ -1,8 +1,8 @@
 """The frame pictures of docs/seed.md (the seed report's Figs. 9–16 and 21), made with
 `warp-fvm run` and `warp-fvm render` from the shipped scenes.
 
-``FIGURES``: grids of 2 × 2 pictures of 800 × 480 pixels with a 256-colour palette, each picture
-on its own colour and arrow scales.
+``FIGURES``: Figs. 9–12, 13–16 and 21 as grids of 2 × 2 pictures of 800 × 480 pixels, 256
+colours, each picture on its own colour and arrow scales.
 """
 
 import contextlib

@@ -1,7 +1,7 @@
-"""Soak: many steps of a scene through the full runner (series.csv every frame, --usd: the USD
-stage too; no plot: its matplotlib import would count as growth), RSS [MiB] and wall time [s]
-sampled --samples times; the RSS growth after the first 10% and the total-energy band (max − min)
-over the first and last 10% of frames.
+"""Soak: many steps of a scene through the full runner (series.csv every frame; --usd: the USD
+stage too, which grows by design; no plot: its matplotlib import would count as growth), sampling
+RSS [MiB] and wall time [s] --samples times; prints the RSS growth after the first 10% of the run
+and the total-energy band (max − min) over the first and last 10% of frames.
 """
 
 import resource
