@@ -1,11 +1,9 @@
 """Speed–accuracy chart (docs/pareto.md): error against wall time of every strain scheme, mesh,
-integrator, precision and dt on a reference cantilever (``pareto_problem.py``) and on Turek & Hron's
-CSM3 (``validation/csm3_problem.run`` to the end of the first whole period; error against the
-paper, cost = the run's wall time [s]). The cheapest configuration reaching 1 % and 0.3 % on each
-problem is re-timed (best of ``--repeats``). Writes OUT/STEM.csv, .json (reference checks), .png
-and .md, STEM = ``pareto`` on the CPU, ``pareto_<gpu>`` on a GPU; --replot redraws the last two.
-"""
+integrator, precision and dt on a reference cantilever (``pareto_problem.py``) and on CSM3
+(``validation/csm3_problem.run``); the cheapest configuration per target is re-timed. Writes
+OUT/STEM.csv, .json (reference checks), .png and .md; STEM: pareto, on a GPU pareto_<gpu>."""
 
+import functools
 import math
 import sys
 import time
@@ -35,6 +33,15 @@ COLUMNS = ("load", "device", "scheme", "diagonal", "method", "precision", "ny", 
 INTS = ("ny", "triangles", "steps")
 TEXT = ("load", "device", "scheme", "diagonal", "method", "precision", "cells", "pareto",
         "failure")
+LOG = harness.Table(("load", -8, ""), ("scheme", -8, ""), ("diagonal", -9, ""), ("cells", 6, ""),
+                    ("method", -17, ""), ("precision", -9, ""), ("dt", 9, ".3e"),
+                    ("dt_over_limit", 13, ".2f"), ("cost", 10, ".3e"),
+                    ("relative_error", 14, ".2e"), ("failure", -7, ""))  # the console's row fields
+
+
+def line(r: dict) -> str:
+    """The console line of row r: its ``LOG`` fields."""
+    return LOG.row(*(r[name] for name, *_ in LOG.columns))
 
 
 def candidates(quick: bool) -> list[dict]:
@@ -60,28 +67,31 @@ def candidates(quick: bool) -> list[dict]:
     return [dict(zip(KEYS, c)) for c in out]
 
 
-def candidate_row(load: str, c: dict, device: str, note: dict) -> dict:
-    """Run candidate c: its CSV row (error against note["ref"], relative to note["peak"] [m])."""
+def candidate_row(load: str, c: dict, device: str, ref: dict, peak: float) -> dict:
+    """Run candidate c: its CSV row (error against the run ref, relative to peak [m]) and
+    ``rerun``, which runs it again."""
     r = P.run_candidate(load, c, device)
     dt, kind = r["dt"], (c["scheme"], c["diagonal"])
-    err = P.run_error(r, note["ref"]) if not r["failure"] else float("nan")
+    err = P.run_error(r, ref) if not r["failure"] else float("nan")
     cost = r["wall"] / r["simulated"] if r["simulated"] > 0 else float("nan")
     return dict({k: c[k] for k in KEYS}, load=load, device=device, triangles=r["triangles"],
                 cells=f"{5 * c['ny']}x{c['ny']}", dt=dt,
                 dt_over_limit=dt / P.limit(c["ny"], c["method"], *kind),
                 dt_over_se_limit=dt / P.limit(c["ny"], "symplectic_euler", *kind),
                 steps=r["timed_steps"], wall_s=r["wall"], wall_per_simulated_s=cost, cost=cost,
-                rms_error_m=err, relative_error=err / note["peak"],
-                newton_per_step=r["newton_per_step"], failure=r["failure"])
+                rms_error_m=err, relative_error=err / peak, newton_per_step=r["newton_per_step"],
+                failure=r["failure"],
+                rerun=functools.partial(candidate_row, load, c, device, ref, peak))
 
 
 def study(device: str, quick: bool, log=print) -> tuple[list[dict], dict]:
     """The rows of every candidate of both problems and the notes (reference checks) of each
-    load; notes[load]["ref"]: the reference run, kept for the re-timing."""
+    load."""
     ny = 8 if quick else P.REFERENCE_NY
     notes = {"reference_ny": ny, "reference_scheme": P.REFERENCE_SCHEME,
              "reference_diagonal": P.REFERENCE_DIAGONAL}
     rows = []
+    log(LOG.header())
     for load in P.LOADS:
         t0 = time.perf_counter()
         ref, coarse, coarse_dt, coarser = [P.run_candidate(load, dict(
@@ -97,23 +107,15 @@ def study(device: str, quick: bool, log=print) -> tuple[list[dict], dict]:
             ref_error=mesh_check / (ratio - 1) if ratio > 1 else float("nan"),
             dt_check=P.run_error(coarse_dt, coarse), ref_wall=time.perf_counter() - t0,
             period=P.first_period(ref["times"], ref["u"][:, 1]))
-        log(f"[{load}] reference {P.REFERENCE_SCHEME} {P.REFERENCE_DIAGONAL} ny={ny} "
-            f"dt={ref['dt']:.3e}: peak |u| {n['peak']:.4f} m, ny={ny // 2} differs by "
-            f"{mesh_check:.2e} m RMS, dt×2 at ny={ny // 2} by {n['dt_check']:.2e} m, observed "
-            f"order {n['order']:.2f}, reference error ≈ {n['ref_error']:.1e} m "
-            f"({n['ref_wall']:.0f} s)")
-        n["ref"] = ref
+        log(f"[{load}] reference, ny = {ny}: " + ", ".join(
+            f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v!r}" for k, v in n.items()))
         for c in candidates(quick):
-            rows.append(r := candidate_row(load, c, device, n))
-            log(f"  {c['scheme']:8s} {c['diagonal']:9s} {c['method']:17s} ny={c['ny']} "
-                f"{c['precision']:7s} dt={r['dt']:.3e} ({r['dt_over_limit']:.2f}× limit): "
-                f"relative error {r['relative_error']:.2e}, {r['cost']:.3e} s/s {r['failure']}")
+            rows.append(r := candidate_row(load, c, device, ref, n["peak"]))
+            log(line(r))
     csm3_problem.warm_up(device)
     for c in csm3_candidates(quick):
         rows.append(r := csm3_row(c, device))
-        log(f"  csm3 {c.scheme:8s} {c.cells:>7s} {c.method:17s} {c.precision:7s} "
-            f"{c.factor:.2f}: amplitude {100 * r['uy_amplitude_error']:+.2f} %, frequency "
-            f"{100 * r['frequency_error']:+.2f} %, {r['wall_s']:.2f} s {r['failure']}")
+        log(line(r))
     return rows, notes
 
 
@@ -136,41 +138,29 @@ def csm3_candidates(quick: bool) -> list[Config]:
 
 
 def csm3_row(c: Config, device: str) -> dict:
-    """Run the CSM3 configuration c: its CSV row (and, for the re-timing, its ``config``)."""
+    """Run the CSM3 configuration c: its CSV row and ``rerun``, which runs it again."""
     r, nan = csm3_problem.run(c, device), float("nan")
     return dict({k: getattr(c, k) for k in KEYS}, load="csm3", device=device, cells=c.cells,
                 **{k: r[k] for k in ("triangles", "dt", "dt_over_limit", "steps", "wall_s",
-                                     "uy_amplitude_error", "frequency_error", "uy_mean_error")},
+                                     "uy_amplitude_error", "frequency_error", "uy_mean_error",
+                                     "failure")},
                 wall_per_simulated_s=r["wall_s"] / r["simulated"] if r["simulated"] else nan,
                 cost=r["wall_s"], relative_error=r["error"] if not r["failure"] else nan,
-                dt_over_se_limit=nan, rms_error_m=nan, newton_per_step=nan,
-                failure=r["failure"], config=c)
+                **dict.fromkeys(("dt_over_se_limit", "rms_error_m", "newton_per_step"), nan),
+                rerun=functools.partial(csm3_row, c, device))
 
 
-def retime(rows: list[dict], notes: dict, device: str, repeats: int, log=print) -> None:
+def retime(rows: list[dict], device: str, repeats: int, log=print) -> None:
     """Run the cheapest row of each problem and target (and ``within_budget``'s) ``repeats`` − 1
     more times; set its ``best_cost`` and ``best_wall_s`` to the least seen, ``best_of``."""
     named = {id(r): r for load in P.PROBLEMS for t in P.TARGETS
              if (r := P.cheapest(rows, load, t)) is not None}
     named.update({id(r): r for r in P.within_budget(rows, device)})
     for r in named.values():
-        again = [csm3_row(r["config"], device) if r["load"] == "csm3" else
-                 candidate_row(r["load"], r, device, notes[r["load"]]) for _ in range(repeats - 1)]
+        again = [r["rerun"]() for _ in range(repeats - 1)]
         costs, walls = zip(*[(x["cost"], x["wall_s"]) for x in [r] + again])
         r["best_cost"], r["best_wall_s"], r["best_of"] = min(costs), min(walls), len(costs)
-        log(f"re-timed {r['load']} {r['scheme']} {r['cells']} {r['method']} {r['precision']}: "
-            f"cost {', '.join(f'{c:.3g}' for c in costs)}")
-
-
-def read_results(out, stem: str) -> tuple[list[dict], dict]:
-    """The rows of OUT/STEM.csv (typed) and the notes of OUT/STEM.json."""
-    rows = harness.read_csv(out / f"{stem}.csv")
-    for r in rows:
-        for k in COLUMNS:
-            if k not in TEXT:
-                r[k] = int(r[k]) if k in INTS else float(r.get(k) or "nan")
-    P.mark_front(rows)  # recomputed, so that a change of FRONT_RTOL needs no rerun
-    return rows, harness.read_json(out / f"{stem}.json")
+        log(f"re-timed, cost {', '.join(f'{c:.3g}' for c in costs)}: {line(r)}")
 
 
 def main(argv=None):
@@ -183,25 +173,24 @@ def main(argv=None):
     a = p.parse_args(argv)
     device = harness.init_device(a.device)
     stem, out = a.stem or "pareto" + harness.device_tag(device), a.out
-    out.mkdir(parents=True, exist_ok=True)
     if a.replot:
-        rows, notes = read_results(out, stem)
+        rows, notes = harness.read_csv(out / f"{stem}.csv"), harness.read_json(out / f"{stem}.json")
+        for r in rows:  # typed
+            r.update({k: int(r[k]) if k in INTS else float(r.get(k) or "nan")
+                      for k in COLUMNS if k not in TEXT})
     else:
         start = time.perf_counter()
         rows, notes = study(a.device, a.quick)
-        P.mark_front(rows)
-        retime(rows, notes, a.device, a.repeats)
-        for load in P.LOADS:  # the reference runs were kept for the re-timing only
-            notes[load].pop("ref")
+        retime(rows, a.device, a.repeats)
         notes["runtime_s"] = time.perf_counter() - start
         harness.write_json(out / f"{stem}.json", notes, device=device)
-    harness.write_csv(out / f"{stem}.csv", rows, COLUMNS, device=device)  # front (re)computed
+    P.mark_front(rows)  # recomputed on --replot, so that a change of FRONT_RTOL needs no rerun
+    harness.write_csv(out / f"{stem}.csv", rows, COLUMNS, device=device)
     pareto_report.plot(rows, notes, out / f"{stem}.png", a.device)
     flags = {f" --device {a.device}": a.device != "cpu", " --quick": a.quick,
              f" --out {a.out}": str(a.out) != "docs"}
     command = "python benchmarks/pareto.py" + "".join(f for f, on in flags.items() if on)
-    pareto_report.write_md(rows, notes, out / f"{stem}.md", stem, command, a.device,
-                           notes["runtime_s"], a.quick)
+    pareto_report.write_md(rows, notes, out / f"{stem}.md", stem, command, a.device, a.quick)
     print(f"wrote {out}/{stem}.csv, {stem}.png, {stem}.md in {notes['runtime_s']:.0f} s")
 
 

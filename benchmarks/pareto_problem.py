@@ -1,8 +1,5 @@
-"""The reference cantilever of the speed–accuracy study (``pareto.py``; docs/pareto.md#problems
-states it in full): its scene, one candidate's timed run (cost: wall seconds of ``Simulation.step``
-per simulated second, the first frame not timed), its error against another run [m] and the Pareto
-front.
-"""
+"""The reference cantilever of the speed–accuracy study (``pareto.py``; docs/pareto.md#problems):
+its scene, one candidate's timed run, its error against another run [m] and the Pareto front."""
 
 import functools
 import math
@@ -47,19 +44,14 @@ def make_scene(load: str, ny: int, method: str = "verlet", dt: float = 1e-4,
 
 
 @functools.cache
-def omega_max(ny: int, scheme: str = "triangle", diagonal: str = "alternate") -> float:
-    """ω_max [rad/s] of the ny mesh at rest (the load does not enter)."""
+def limit(ny: int, method: str, scheme: str = "triangle", diagonal: str = "alternate") -> float:
+    """Predicted critical step [s] of ``method`` (symplectic Euler's for an implicit one) from
+    ω_max of the ny mesh at rest (the load does not enter)."""
+    from warp_fvm.core.stability import critical_dt
     from warp_fvm.io.scene_build import scene_omega_max
 
-    return scene_omega_max(make_scene("traction", ny, scheme=scheme, diagonal=diagonal))
-
-
-def limit(ny: int, method: str, scheme: str = "triangle", diagonal: str = "alternate") -> float:
-    """Predicted critical step [s] of ``method`` (symplectic Euler's for an implicit one)."""
-    from warp_fvm.core.stability import critical_dt
-
-    return critical_dt(omega_max(ny, scheme, diagonal),
-                       method if method in EXPLICIT else "symplectic_euler")
+    omega = scene_omega_max(make_scene("traction", ny, scheme=scheme, diagonal=diagonal))
+    return critical_dt(omega, method if method in EXPLICIT else "symplectic_euler")
 
 
 def choose_dt(target: float, explicit: bool, output: float = OUTPUT) -> tuple[float, int]:
@@ -72,20 +64,19 @@ def choose_dt(target: float, explicit: bool, output: float = OUTPUT) -> tuple[fl
 
 
 def run_case(load: str, ny: int, method: str, dt: float, every: int, precision: str = "float64",
-             device: str = "cpu", duration: float = DURATION, scheme: str = "triangle",
-             diagonal: str = "alternate") -> dict:
-    """Run one candidate: probe displacement [m] at every output frame, timed stepping."""
+             device: str = "cpu", **scene) -> dict:
+    """Run one candidate (``scene``: make_scene's duration, scheme, diagonal): probe displacement
+    [m] at every output frame; ``wall`` [s]: ``Simulation.step`` after the first frame."""
     from warp_fvm import Simulation, SimulationFailure
 
-    sim = Simulation(make_scene(load, ny, method, dt, precision, every, duration, scheme,
-                                diagonal), device)
+    sim = Simulation(make_scene(load, ny, method, dt, precision, every, **scene), device)
     batch = harness.synced(lambda: sim.step(every), sim.device)
     times, u, wall, timed_steps, failure = [0.0], [(0.0, 0.0)], 0.0, 0, ""
     try:
         for k in range(max(1, round(sim.total_steps / every))):
             start = time.perf_counter()
             batch()
-            if k > 0:  # the first frame compiles and captures the graph: not timed
+            if k > 0:  # the first frame compiles and captures the graph
                 wall += time.perf_counter() - start
                 timed_steps += every
             frame = sim.diagnostics()

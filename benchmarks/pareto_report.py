@@ -36,9 +36,8 @@ def plot(rows, notes, path: Path, device: str):
                     ms=6.5 if r["precision"] != "float32" else 4.5, color=colours[r["ny"]],
                     mew=1.1, fillstyle=FILL[r["scheme"], r["diagonal"]], zorder=3)
         front = sorted((r for r in sel if r["pareto"]), key=lambda r: r["cost"])
-        if front:
-            ax.step([r["cost"] for r in front], [100 * r["relative_error"] for r in front],
-                    where="post", color="k", lw=1.2, ls="--", zorder=2)
+        ax.step([r["cost"] for r in front], [100 * r["relative_error"] for r in front],
+                where="post", color="k", lw=1.2, ls="--", zorder=2)
         for target in P.TARGETS:
             ax.axhline(100 * target, color="0.4", lw=0.8, ls="-.")
         if load in P.LOADS:
@@ -119,15 +118,14 @@ def target_lines(rows, device: str) -> list[str]:
     return lines + ["", text]
 
 
-def write_md(rows, notes, path: Path, stem: str, command: str, device: str, runtime: float,
-             quick: bool):
-    """STEM.md, the page of the study (``runtime`` [s]: that of the whole study)."""
+def write_md(rows, notes, path: Path, stem: str, command: str, device: str, quick: bool):
+    """STEM.md, the page of the study."""
     ny, half, h = notes["reference_ny"], notes["reference_ny"] // 2, harness.header(device)
     machine = h["device_name"] if h["device"].startswith("cuda") else \
         f"{h['cpu']}, {h['cores']} cores (shared)"
     lines = ["# Speed–accuracy chart", "", f"Regenerate (this page, `{stem}.csv`, `{stem}.png`):",
              "", "```sh", command, "```", "",
-             f"Device `{device}`: {machine}. Whole study: {runtime / 60:.1f} min"
+             f"Device `{device}`: {machine}. Whole study: {notes['runtime_s'] / 60:.1f} min"
              f"{' (--quick)' if quick else ''}. " + prose(CPU if device == "cpu" else GPU), "",
              "## Cheapest configuration by target", "", prose(RELATIVE_ERROR), ""]
     lines += target_lines(rows, device) + ["", "## Problems", "", prose(f"""Clamped cantilever
@@ -139,7 +137,7 @@ def write_md(rows, notes, path: Path, stem: str, command: str, device: str, runt
         better pattern; the edge strain also on alternate ones up to ny = 8). Error: RMS over
         output times (every 0.01 s) of the probe displacement distance |u − u_ref| [m]; the
         reference is velocity Verlet, float64, the {notes['reference_scheme']} scheme on ny =
-        {ny} {notes.get('reference_diagonal', 'alternate')} diagonals at {P.REFERENCE_FACTOR} ×
+        {ny} {notes['reference_diagonal']} diagonals at {P.REFERENCE_FACTOR} ×
         its critical step. Cost: `Simulation.step` only (first frame excluded, synchronised per
         batch, no outputs)."""), "", prose(CSM3), "",
         f"| load | peak |u_ref| [m] | first period [s] | ref dt [s] | ny={half} vs ref (RMS) [m] | "
