@@ -1,7 +1,8 @@
-"""Speed–accuracy chart (docs/pareto.md): error against wall time of every strain scheme, mesh,
-integrator, precision and dt on a reference cantilever (``pareto_problem.py``) and on CSM3
-(``validation/csm3_problem.run``); the cheapest configuration per target is re-timed. Writes
-OUT/STEM.csv, .json (reference checks), .png and .md; STEM: pareto, on a GPU pareto_<gpu>."""
+"""Speed–accuracy chart (docs/pareto.md): error against cost of every strain scheme, mesh,
+integrator, precision and dt on a reference cantilever (``pareto_problem.py``; cost [s/s]: wall
+time per simulated second) and on Turek & Hron's CSM3 (``validation/csm3_problem.run``; cost [s]:
+the run's wall time); the cheapest configuration per target is re-timed. Writes OUT/STEM.csv,
+.json (reference checks), .png and .md; STEM: pareto, on a GPU pareto_<gpu>."""
 
 import functools
 import math
@@ -25,23 +26,15 @@ TRIANGLE_MESHES = ((70, 4), (140, 8), (280, 16))
 WIDE = ((100, 8), (140, 8))  # meshes that also get rk4, float64 and a smaller step
 LARGE = 4000  # triangles above which only the two cheapest kinds run
 KEYS = ("scheme", "diagonal", "method", "ny", "factor", "precision")  # of a candidate
-COLUMNS = ("load", "device", "scheme", "diagonal", "method", "precision", "ny", "cells",
-           "triangles", "dt", "factor", "dt_over_limit", "dt_over_se_limit", "steps", "wall_s",
-           "wall_per_simulated_s", "cost", "rms_error_m", "relative_error", "uy_amplitude_error",
-           "frequency_error", "uy_mean_error", "newton_per_step", "pareto", "best_cost",
-           "best_wall_s", "best_of", "failure")
+COLUMNS = """load device scheme diagonal method precision ny cells triangles dt factor dt_over_limit
+    dt_over_se_limit steps wall_s wall_per_simulated_s cost rms_error_m relative_error
+    uy_amplitude_error frequency_error uy_mean_error newton_per_step pareto best_cost best_wall_s
+    best_of failure""".split()
 INTS = ("ny", "triangles", "steps")
-TEXT = ("load", "device", "scheme", "diagonal", "method", "precision", "cells", "pareto",
-        "failure")
-LOG = harness.Table(("load", -8, ""), ("scheme", -8, ""), ("diagonal", -9, ""), ("cells", 6, ""),
-                    ("method", -17, ""), ("precision", -9, ""), ("dt", 9, ".3e"),
-                    ("dt_over_limit", 13, ".2f"), ("cost", 10, ".3e"),
-                    ("relative_error", 14, ".2e"), ("failure", -7, ""))  # the console's row fields
-
-
-def line(r: dict) -> str:
-    """The console line of row r: its ``LOG`` fields."""
-    return LOG.row(*(r[name] for name, *_ in LOG.columns))
+TEXT = "load device scheme diagonal method precision cells pareto failure".split()
+LINE = ("{load:8} {scheme:8} {diagonal:9} {cells:>6} {method:17} {precision:7} dt {dt:.3e} "
+        "({dt_over_limit:.2f}× limit): relative error {relative_error:.3e}, cost {cost:.3e} "
+        "{failure}")  # the console line of a row
 
 
 def candidates(quick: bool) -> list[dict]:
@@ -91,7 +84,6 @@ def study(device: str, quick: bool, log=print) -> tuple[list[dict], dict]:
     notes = {"reference_ny": ny, "reference_scheme": P.REFERENCE_SCHEME,
              "reference_diagonal": P.REFERENCE_DIAGONAL}
     rows = []
-    log(LOG.header())
     for load in P.LOADS:
         t0 = time.perf_counter()
         ref, coarse, coarse_dt, coarser = [P.run_candidate(load, dict(
@@ -111,11 +103,11 @@ def study(device: str, quick: bool, log=print) -> tuple[list[dict], dict]:
             f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v!r}" for k, v in n.items()))
         for c in candidates(quick):
             rows.append(r := candidate_row(load, c, device, ref, n["peak"]))
-            log(line(r))
+            log(LINE.format(**r))
     csm3_problem.warm_up(device)
     for c in csm3_candidates(quick):
         rows.append(r := csm3_row(c, device))
-        log(line(r))
+        log(LINE.format(**r))
     return rows, notes
 
 
@@ -160,7 +152,7 @@ def retime(rows: list[dict], device: str, repeats: int, log=print) -> None:
         again = [r["rerun"]() for _ in range(repeats - 1)]
         costs, walls = zip(*[(x["cost"], x["wall_s"]) for x in [r] + again])
         r["best_cost"], r["best_wall_s"], r["best_of"] = min(costs), min(walls), len(costs)
-        log(f"re-timed, cost {', '.join(f'{c:.3g}' for c in costs)}: {line(r)}")
+        log(f"re-timed, cost {', '.join(f'{c:.3g}' for c in costs)}: {LINE.format(**r)}")
 
 
 def main(argv=None):
