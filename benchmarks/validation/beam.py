@@ -1,19 +1,15 @@
 """A slender cantilever against beam theory: static tip deflection and first natural frequency
-(docs/validation.md#3-a-slender-cantilever-against-beam-theory: the formulas and their limits).
+(docs/validation.md#3-a-slender-cantilever-against-beam-theory: the method and the limits).
 
-The beam: L = 10 m, h = 0.5 m, plane strain, E = 1e5 Pa, ν = 0.3, ρ = 100 kg/m³, left end fixed,
-a traction t = −1 Pa (y) on the right end (P = |t| h), tip at (L, 0); float64, CPU. With
-E' = E/(1 − ν²), G = E/(2(1 + ν)), I = h³/12, A = h, κ = 5/6:
+L = 10 m, h = 0.5 m, plane strain, E = 1e5 Pa, ν = 0.3, ρ = 100 kg/m³, left end fixed, a traction
+t = −1 Pa (y) on the right end (P = |t| h), tip (L, 0); float64, CPU. With E' = E/(1 − ν²),
+G = E/(2(1 + ν)), I = h³/12, A = h, κ = 5/6:
 
     δ_T = P L³/(3 E' I) + P L/(κ G A)    (δ_A: the first term; δ_B = δ_A + 3 P L/(2 G A)),
     f_EB = (1.8751²/2π) √(E' I/(ρ A L⁴)),  f_T = f_EB [1 − ½ (r/L)² R (1 + E'/(κ G))],
     r² = I/A, R = L² ∫φ'²/∫φ² = 4.6478 (φ: the first clamped–free mode).
 
-(a) static deflection by dynamic relaxation (``time.until_static``, c = 2ω₁, 0.9 × the critical
-step, tolerance 1e-5); (b) f₁ from a least-squares fit of u = a + b cos ωt + c sin ωt to three
-undamped periods after the load is applied suddenly. Both strain schemes on alternate and right
-diagonals, n_x = 20 n_y; each mesh limit: Richardson in 1/n_y² over the three finest alternate
-meshes. Writes ``beam.csv`` and ``beam.png`` into --out and prints the table.
+Mesh limits: Richardson in 1/n_y² over the three finest alternate meshes. Writes beam.csv, .png.
 """
 
 import functools
@@ -44,6 +40,11 @@ PANELS = (  # (row key, theory key, its reference lines {label: theory key}, y l
      "tip deflection / δ_T", "static tip deflection (dynamic relaxation)"),
     ("frequency", "f_t", {"Euler–Bernoulli f_EB": "f_eb"}, "first frequency / f_T",
      "first natural frequency (undamped, fitted)"))
+TABLE = harness.Table(  # the row keys, their console widths and formats
+    ("scheme", -8, ""), ("model", -7, ""), ("diagonal", -9, ""), ("nx", 4, ""), ("ny", 3, ""),
+    ("triangles", 9, ""), ("dt", 9, ".3g"), ("static_steps", 12, ""), ("deflection", 10, ".6f"),
+    ("deflection_error", 16, "+.2%"), ("frequency", 9, ".6f"), ("frequency_error", 15, "+.2%"),
+    ("wall_s", 6, ".0f"))
 
 
 def mode_ratio() -> float:
@@ -214,9 +215,7 @@ def beam_row(scheme, model, diagonal, ny, th) -> dict:
            "static_steps": steps, "deflection": -uy, "frequency": f,
            "mean_of_vibration": -mean, "wall_s": time.perf_counter() - start,
            "deflection_error": -uy / th["delta_t"] - 1, "frequency_error": f / th["f_t"] - 1}
-    print(f"{scheme:8} {model:7} {diagonal:9} {nx:>3}x{ny:<3} {row['triangles']:>6} "
-          f"{row['dt']:9.3g} {steps:>7} {uy:10.6f} {100 * row['deflection_error']:+7.2f}% "
-          f"{f:9.6f} {100 * row['frequency_error']:+7.2f}% {row['wall_s']:5.0f}s", flush=True)
+    print(TABLE.row(*(row[key] for key, *_ in TABLE.columns)), flush=True)
     return row
 
 
@@ -225,12 +224,9 @@ def main(argv=None):
                           out="docs").parse_args(argv)
     quiet()
     th, f_fe = theory(), timoshenko_fe_frequency()
-    print(f"theory: δ_EB = δ_A = {th['delta_eb']:.6g} m, δ_T = {th['delta_t']:.6g} m, "
-          f"δ_B = {th['delta_b']:.6g} m; f_EB = {th['f_eb']:.6g} Hz, f_T = {th['f_t']:.6g} Hz "
-          f"(1D Timoshenko FE: {f_fe:.6g} Hz, {100 * (f_fe / th['f_t'] - 1):+.4f} %)")
-    print(f"{'scheme':8} {'model':7} {'diagonal':9} {'cells':>7} {'tri':>6} {'dt [s]':>9} "
-          f"{'steps':>7} {'u_y [m]':>10} {'δ/δ_T-1':>8} {'f1 [Hz]':>9} {'f/f_T-1':>8} "
-          f"{'wall':>6}")
+    print(", ".join(f"{key} = {value:.6g}" for key, value in th.items()) + " [m, Hz]; 1D "
+          f"Timoshenko FE: f = {f_fe:.6g} Hz ({f_fe / th['f_t'] - 1:+.4%} against f_t)")
+    print(TABLE.header())
     plan, groups = QUICK if args.quick else MESHES, list(itertools.product(SCHEMES, MODELS))
     rows = [beam_row(scheme, model, diagonal, ny, th) for scheme, model in groups
             for diagonal, nys in zip(DIAGONALS, plan[scheme]) for ny in nys]
@@ -243,8 +239,7 @@ def main(argv=None):
             d, f = (richardson(ny, [r[key] for r in sel]) / th[ref] for key, ref, *_ in PANELS)
             limits[scheme, model] = (d, f)
             print(f"{scheme} {model}: mesh limit (Richardson in 1/n_y², alternate n_y = "
-                  f"{ny}): δ∞/δ_T − 1 = {100 * (d - 1):+.2f} %, "
-                  f"f∞/f_T − 1 = {100 * (f - 1):+.2f} %")
+                  f"{ny}): δ∞/δ_T − 1 = {d - 1:+.2%}, f∞/f_T − 1 = {f - 1:+.2%}")
     harness.write_csv(args.out / "beam.csv", rows)
     plot(rows, th, limits, args.out / "beam.png")
     print(f"wrote {args.out / 'beam.csv'}, {args.out / 'beam.png'}")

@@ -1,18 +1,12 @@
 """Observed orders of convergence in space (static probe displacements) and in time (symplectic
 Euler on a fixed mesh); docs/validation.md#4-convergence-in-space-and-time discusses them.
 
-Space: dynamic relaxation (c ≈ 2ω₁, 0.8 × the critical step, ``until_static`` at 1e-7), linear
-material, float64, h halved; from three consecutive meshes p = log₂ |u_4h − u_2h| / |u_2h − u_h|,
-errors against the Richardson limit u∞ = u_h + (u_h − u_2h)/(2^p − 1) of the three finest.
-``plate``: a unit square clamped all round under gravity, probe at the centre (smooth: order 2);
-``cantilever``: the seed's 3 m × 1.5 m beam, end traction −100 Pa, probe mid free end (locking and
-the clamped corners make the approach to order 2 slow).
-
-Time: ``cantilever_traction`` (14 × 4), probe u_y at T = 0.25 s for dt = 1 ms halved five times,
-against 2u(Δt_r) − u(2Δt_r), Δt_r = 1 ms/512. Order 1 is expected: symplectic Euler is Verlet
-started with the velocity v₀ + ½ Δt a₀, an O(Δt) kick whenever a₀ ≠ 0.
-
-Writes ``convergence.csv`` and ``convergence.png`` into --out and prints the tables.
+Space: dynamic relaxation, linear material, float64, h halved; from three consecutive meshes
+p = log₂ |u_4h − u_2h| / |u_2h − u_h|, errors against the Richardson limit
+u∞ = u_h + (u_h − u_2h)/(2^p − 1) of the three finest (``plate``: a unit square clamped all round
+under gravity; ``cantilever``: the seed's 3 m × 1.5 m beam, end traction −100 Pa). Time:
+``cantilever_traction``, u_y at T = 0.25 s for dt = 1 ms halved five times, against
+2u(Δt_r) − u(2Δt_r), Δt_r = 1 ms/512. Writes convergence.csv and .png into --out.
 """
 
 import sys
@@ -45,6 +39,10 @@ SERIES = [(problem, scheme, diagonal) for problem in PROBLEMS for scheme in SCHE
           for diagonal in ("right", "alternate")]
 TIME_STEPS = tuple(1e-3 / 2**k for k in range(6))
 T_END, DT_REF = 0.25, 1e-3 / 512
+SPACE_TABLE = harness.Table(("n", 5, "d"), ("h", 9, ".5f"), ("steps", 7, "d"),
+                            ("probe_uy", 14, ".9g"), ("error", 10, ".3e"), ("order", 6, ".2f"))
+TIME_TABLE = harness.Table(("dt", 10, ".3e"), ("probe_uy", 14, ".9g"), ("error", 10, ".3e"),
+                           ("order", 6, ".2f"))
 
 
 def critical_step(scene: dict) -> float:
@@ -139,6 +137,13 @@ def fitted_slope(x, y) -> float:
     return float(np.polyfit(np.log(x), np.log(y), 1)[0])
 
 
+def show(table, rows: list[dict], title: str) -> None:
+    """Print the title, the table's header and its columns (row keys) of each row."""
+    print(f"{title}\n{table.header()}")
+    for r in rows:
+        print(table.row(*(r[key] for key, *_ in table.columns)), flush=True)
+
+
 def plot(space: dict, times: dict, path):
     """Space: |u_h − u∞| against h per problem (every scheme and diagonal); time: the error
     against Δt per scheme."""
@@ -178,21 +183,14 @@ def main(argv=None):
         seed = scheme == "triangle" and diagonal == PROBLEMS[problem][7]
         levels = QUICK_LEVELS[problem] if args.quick else (full if seed else full[:-1])
         space[problem, scheme, diagonal] = rows = space_study(problem, levels, scheme, diagonal)
-        print(f"space, {problem}, {scheme}, {diagonal} (u∞ = {rows[0]['reference']:.9g} m, "
-              "Richardson)")
-        print(f"{'n':>5} {'h [m]':>9} {'steps':>7} {'u_y [m]':>14} {'|u - u∞|':>10} {'order':>6}")
-        for r in rows:
-            print(f"{r['n']:5d} {r['h']:9.5f} {r['steps']:7d} {r['probe_uy']:14.9g} "
-                  f"{r['error']:10.3e} {r['order']:6.2f}", flush=True)
+        show(SPACE_TABLE, rows, f"space, {problem}, {scheme}, {diagonal} "
+             f"(u∞ = {rows[0]['reference']:.9g} m, Richardson)")
     for scheme in SCHEMES:
         times[scheme] = rows = time_study(scheme=scheme)
-        print(f"time, cantilever_traction, {scheme}, T = {T_END} s (reference: Richardson from "
-              f"dt = {DT_REF:.3g} s and {2 * DT_REF:.3g} s, u_y = {rows[0]['reference']:.9g} m)")
-        print(f"{'dt [s]':>10} {'u_y [m]':>14} {'error':>10} {'order':>6}")
-        for r in rows:
-            print(f"{r['dt']:10.3e} {r['probe_uy']:14.9g} {r['error']:10.3e} {r['order']:6.2f}")
-        dt = [r["dt"] for r in rows]
-        print(f"fitted slope in time: {fitted_slope(dt, [r['error'] for r in rows]):.3f}")
+        slope = fitted_slope(*([r[key] for r in rows] for key in ("dt", "error")))
+        show(TIME_TABLE, rows, f"time, cantilever_traction, {scheme}, T = {T_END} s (reference: "
+             f"Richardson from dt = {DT_REF:.3g} s and {2 * DT_REF:.3g} s, u_y = "
+             f"{rows[0]['reference']:.9g} m); fitted slope in time: {slope:.3f}")
     rows = [r for study in (space, times) for rs in study.values() for r in rs]
     harness.write_csv(args.out / "convergence.csv", rows, ["study", "scheme", "diagonal", "n",
                       "h", "dt", "steps", "probe_uy", "reference", "error", "order"])

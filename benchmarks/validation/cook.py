@@ -1,14 +1,9 @@
 """Cook's membrane, the linear plane-stress benchmark (docs/validation.md#7-cooks-membrane).
 
-The panel (0, 0), (48, 44), (48, 60), (0, 44), E = 1, ν = 1/3, plane stress, x = 0 clamped, a
-uniform upward shear 1/16 on x = 48 (resultant 1); the quantity is u_y at the loaded edge's
-midpoint (48, 52), 23.96 in the literature (Bergan & Felippa 1985; the top corner moves about
-25.1). Mesh: n × n right-diagonal cells mapped by x = 48 s, y = 44 s + t (44 − 28 s), n even.
-Material ``Linear``; the static solution is one ``ImplicitEuler`` step of Δt = 1e6 s with a
-vanishing density (a Newton solve of K u = f), then a second step that must not move it.
-Float64, CPU; both strain schemes, n = 2 … 64 (--quick: up to 16). Writes ``cook.csv`` and
-``cook.png`` into --out and prints the midpoint displacement, its error, the observed order and
-the wall time of each solve.
+The panel (0, 0), (48, 44), (48, 60), (0, 44), E = 1, ν = 1/3, x = 0 clamped, a uniform upward
+shear 1/16 on x = 48; u_y of the loaded edge's midpoint (48, 52) against 23.96 (Bergan & Felippa
+1985; the top corner moves about 25.1). Static: one ``ImplicitEuler`` step of 1e6 s, density
+≈ 0. Both strain schemes, n = 2 … 64 (--quick: 16). Writes cook.csv and cook.png into --out.
 """
 
 import sys
@@ -25,6 +20,9 @@ POINT = (48.0, 52.0)
 YOUNG, POISSON, SHEAR = 1.0, 1.0 / 3.0, 1.0 / 16.0  # [Pa], [-], [Pa]: a resultant of 1 N/m
 DT, DENSITY = 1.0e6, 1.0e-12  # [s], [kg/m³]: a static step (inertia negligible)
 LEVELS, QUICK_LEVELS, SCHEMES = (2, 4, 8, 16, 32, 64), (2, 4, 8, 16), ("triangle", "edge")
+TABLE = harness.Table(("scheme", 8, ""), ("n", 4, ""), ("triangles", 9, ""), ("uy", 10, ".4f"),
+                      ("error", 8, "+.2%"), ("order", 6, ".2f"), ("seconds", 9, ".3f"),
+                      ("restep", 8, ".1e"))  # the CSV columns, their console widths and formats
 
 
 def cook_mesh(n: int):
@@ -99,14 +97,11 @@ def main(argv=None):
 
     quiet()
     rows = study(QUICK_LEVELS if args.quick else LEVELS)
-    print(f"Cook's membrane, u_y at {POINT} against {REFERENCE} (float64, CPU)")
-    print(f"{'scheme':>8} {'n':>4} {'triangles':>9} {'u_y':>10} {'error':>8} {'order':>6} "
-          f"{'solve [s]':>9}")
+    print(f"Cook's membrane, u_y at {POINT} against {REFERENCE} (float64, CPU)\n"
+          f"{TABLE.header()}")
     for r in rows:
-        print(f"{r['scheme']:>8} {r['n']:4d} {r['triangles']:9d} {r['uy']:10.4f} "
-              f"{r['error'] * 100:+7.2f}% {r['order']:6.2f} {r['seconds']:9.3f}")
-    harness.write_csv(args.out / "cook.csv", rows,
-                      ["scheme", "n", "triangles", "uy", "error", "order", "seconds", "restep"])
+        print(TABLE.row(*(r[key] for key, *_ in TABLE.columns)))
+    harness.write_csv(args.out / "cook.csv", rows, [key for key, *_ in TABLE.columns])
     plot(rows, args.out / "cook.png")
     print(f"wrote {args.out / 'cook.csv'}")
 

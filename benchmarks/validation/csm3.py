@@ -1,11 +1,7 @@
-"""Turek & Hron's CSM3 benchmark (``csm3_problem.py``): both strain schemes over refined meshes,
-the estimator on each whole period of a 10 s run, and the shipped scene timed.
-
-``SERIES``: symplectic Euler at 0.9 × its critical step, mixed precision, 70 × 4 to 560 × 32 cells
-(5 to 0.625 mm squares); a series' mesh limit is the Richardson extrapolation of its three finest
-(``limit``). ``LONG``: the window study. Last, ``scenes/csm3.toml`` as shipped, best of three.
-Writes OUT/csm3.csv (every mesh, the limits, the scene), OUT/csm3_periods.csv (each whole period
-of the 10 s run) and OUT/csm3.png (on a GPU csm3_<gpu>: csm3_h100 on an H100), prints the table.
+"""Turek & Hron's CSM3 benchmark (``csm3_problem.py``, docs/validation.md section 6): both strain
+schemes at 0.9 × their critical step (mixed precision) on 70 × 4 to 560 × 32 cells, a series'
+mesh limit (``limit``), each whole period of a 10 s run and ``scenes/csm3.toml`` timed as shipped.
+Writes OUT/csm3.csv, OUT/csm3_periods.csv and OUT/csm3.png (on a GPU csm3_<gpu>: csm3_h100.*).
 """
 
 import itertools
@@ -18,8 +14,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/, for harness.py
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import harness  # noqa: E402
-from csm3_problem import (PAPER, ROOT, SAMPLE, Config, estimate, run, sample_tip,  # noqa: E402
-                          warm_up)
+from csm3_problem import (PAPER, ROOT, SAMPLE, Config, errors, estimate, run,  # noqa: E402
+                          sample_tip, warm_up)
 from warp_fvm import Simulation, load_scene  # noqa: E402
 
 MESHES = ((70, 4), (140, 8), (280, 16), (560, 32))  # nx × ny, the cell size halved each time
@@ -38,6 +34,13 @@ COLUMNS = ("scheme", "diagonal", "cells", "nx", "ny", "triangles", "method", "pr
            "dt", "dt_over_limit", "steps", "simulated", *PERIOD_COLUMNS[2:], "frequency_error",
            "uy_amplitude_error", "uy_mean_error", "ux_mean_error", "ux_amplitude_error", "error",
            "wall_s", "setup_s", "device", "failure")
+TABLE = harness.Table(  # the row keys, their console widths and formats
+    ("scheme", -8, ""), ("diagonal", -9, ""), ("cells", 7, ""), ("triangles", 9, ""),
+    ("dt", 9, ".3e"), ("steps", 7, ""), ("uy_mean", 9, ".6f"), ("uy_amplitude", 12, ".6f"),
+    ("uy_amplitude_error", 18, "+.2%"), ("frequency", 9, ".4f"), ("frequency_error", 15, "+.2%"),
+    ("ux_mean", 9, ".6f"), ("ux_amplitude", 12, ".6f"), ("wall_s", 7, ".2f"), ("failure", -7, ""))
+PERIOD_TABLE = harness.Table(*((key, max(len(key), 9), ".6g") for key in
+                               (*PERIOD_COLUMNS, "uy_amplitude_error", "frequency_error")))
 
 
 def percent(value: float, key: str) -> float:
@@ -56,11 +59,15 @@ def limit(rows: list[dict], key: str) -> tuple[float, float]:
     return float(c + (c - b) / (2.0**q - 1.0)), float(p)
 
 
-def study(device: str, quick: bool = False, log=print) -> tuple[list[dict], dict, dict]:
-    """CSV rows of every mesh of every series (logged as a table), their limits, the long run."""
+def show(table, row: dict) -> None:
+    """Print the table's columns (row keys) of ``row``."""
+    print(table.row(*(row[key] for key, *_ in table.columns)), flush=True)
+
+
+def study(device: str, quick: bool = False) -> tuple[list[dict], dict, dict]:
+    """CSV rows of every mesh of every series (printed as a table), their limits, the long run."""
     warm_up(device)
-    log(f"{'scheme':8} {'diagonal':9} {'cells':>7} {'tri':>6} {'dt [s]':>9} {'steps':>7} "
-        f"{'u_y mean ± amplitude [mm]':>36} {'f [Hz]':>16} {'u_x [mm]':>17} {'wall':>8}")
+    print(TABLE.header())
     rows, limits, results = [], {}, {}
     for scheme, diagonal, meshes in (QUICK_SERIES if quick else SERIES):
         sel = []
@@ -69,11 +76,7 @@ def study(device: str, quick: bool = False, log=print) -> tuple[list[dict], dict
             r = results[scheme, diagonal, nx, ny] = run(c, device)
             sel.append({"device": device, **{k: getattr(c, k) for k in COLUMNS if hasattr(c, k)},
                         **{k: r[k] for k in COLUMNS if k in r}})
-            log(f"{scheme:8} {diagonal:9} {c.cells:>7} {r['triangles']:6d} {r['dt']:9.3e} "
-                f"{r['steps']:7d} {1e3 * r['uy_mean']:8.3f} ± {1e3 * r['uy_amplitude']:7.3f} "
-                f"({100 * r['uy_amplitude_error']:+6.2f}%) {r['frequency']:7.4f} "
-                f"({100 * r['frequency_error']:+6.2f}%) {1e3 * r['ux_mean']:8.3f} ± "
-                f"{1e3 * r['ux_amplitude']:6.3f} {r['wall_s']:6.2f} s {r['failure']}")
+            show(TABLE, sel[-1])
         rows += sel
         limits[scheme, diagonal] = {k: limit(sel, k) for k in QUANTITIES}
     long = None
@@ -151,32 +154,22 @@ def main(argv=None):
     a = p.parse_args(argv)
     device = str(harness.init_device(a.device))
     start = time.perf_counter()
-    print(f"CSM3 on {device}: paper u_y = {1e3 * PAPER['uy_mean']:.3f} ± "
-          f"{1e3 * PAPER['uy_amplitude']:.3f} mm, u_x = {1e3 * PAPER['ux_mean']:.3f} ± "
-          f"{1e3 * PAPER['ux_amplitude']:.3f} mm, {PAPER['frequency']} Hz")
+    print(f"CSM3 on {device}, the paper: " + ", ".join(f"{k} {v}" for k, v in PAPER.items()))
     rows, limits, extra = study(device, a.quick)
     for (scheme, diagonal), lim in limits.items():
         if np.isfinite(lim["frequency"][0]):
-            text = ", ".join(f"{k} {1e3 * v if k != 'frequency' else v:.5g} "
-                             f"({percent(v, k):+.2f} %, p = {order:.2f})"
-                             for k, (v, order) in lim.items())
-            print(f"mesh limit {scheme} {diagonal}: {text}")
+            print(f"mesh limit {scheme} {diagonal}: " + ", ".join(
+                f"{k} {v:.5g} ({percent(v, k):+.2f} %, p = {order:.2f})"
+                for k, (v, order) in lim.items()))
     if long := extra["long"]:
-        per = long["periods"]
-        amp, freq = ([percent(e[k], k) for e in per] for k in ("uy_amplitude", "frequency"))
-        tops, bottoms = ([1e3 * e[k] for e in per] for k in ("uy_max", "uy_min"))
-        print(f"{LONG.scheme} {LONG.cells}, {LONG_DURATION:g} s, {len(per)} whole periods: "
-              f"amplitude {min(amp):+.2f} … {max(amp):+.2f} %, frequency {min(freq):+.2f} … "
-              f"{max(freq):+.2f} %; last period {amp[-1]:+.2f} %, {freq[-1]:+.2f} %; u_y at the "
-              f"tops {min(tops):+.3f} … {max(tops):+.3f} mm, at the bottoms {min(bottoms):.3f} "
-              f"… {max(bottoms):.3f} mm")
+        print(f"{LONG.scheme} {LONG.cells}, {LONG_DURATION:g} s, each whole period:\n"
+              f"{PERIOD_TABLE.header()}")
+        for e in long["periods"]:
+            show(PERIOD_TABLE, {**e, **errors(e)})
     scene = scene_run(device, a.repeats)
-    print(f"scenes/csm3.toml ({scene['scheme']}, {scene['triangles']} triangles, dt "
-          f"{scene['dt']:.3e} s): amplitude {100 * scene['uy_amplitude_error']:+.2f} %, "
-          f"frequency {100 * scene['frequency_error']:+.2f} %, mean "
-          f"{100 * scene['uy_mean_error']:+.2f} %; stepping {scene['wall_s']:.2f} s (best of "
-          f"{len(scene['walls'])}: {', '.join(f'{w:.2f}' for w in scene['walls'])}), setup "
-          f"{scene['setup_s']:.2f} s")
+    print(f"scenes/csm3.toml: stepping {', '.join(f'{w:.2f}' for w in scene['walls'])} s (the "
+          f"row: the best), setup {scene['setup_s']:.2f} s")
+    show(TABLE, {**scene, "diagonal": "right"})
     out, suffix = a.out, harness.device_tag(device)  # suffix "" on the CPU, "_h100" on an H100
     summary = [dict(scheme=s, diagonal=d, cells="limit", **{k: v for k, (v, _) in lim.items()},
                     **{f"{k}_order": o for k, (_, o) in lim.items()}, device=device)
@@ -189,9 +182,7 @@ def main(argv=None):
                           [{"period": k + 1, **{key: e[key] for key in PERIOD_COLUMNS}}
                            for k, e in enumerate(long["periods"])], device=device)
     plot(rows, limits, extra, out / f"csm3{suffix}.png")
-    periods = f"csm3_periods{suffix}.csv, " if long else ""
-    print(f"wrote {out}/csm3{suffix}.csv, {periods}csm3{suffix}.png in "
-          f"{time.perf_counter() - start:.0f} s")
+    print(f"wrote {out}/csm3{suffix}.* in {time.perf_counter() - start:.0f} s")
     return rows, limits, extra, scene
 
 

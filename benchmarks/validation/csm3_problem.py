@@ -1,13 +1,9 @@
 """Turek & Hron's CSM3 benchmark: the problem, its mesh files, one run and the estimator
-(derived in docs/validation.md, section 6).
+(docs/validation.md, section 6: the estimator's window, its errors and what the timings cover).
 
-The beam clamped on the cylinder's arc (mesh side ``arc``; ``scenes/meshes/make_csm3.py`` writes
-the .msh into a temporary folder), StVK in plane strain under gravity from rest, undamped (the
-constants below; ``PAPER``: the published tip A mean ± amplitude and frequency). ``estimate``:
-``peaks.py`` over ``periods`` whole periods between minima of u_y, sampled every ``SAMPLE``;
-``error`` = max(|A_y/A_ref − 1|, |f/f_ref − 1|) (targets 0.3 %, 0.5 %). ``wall_s``: the stepping
-loop (graph capture and replays, probe reads, failure checks); ``setup_s``: scene, mesh file,
-critical step, construction.
+The beam clamped on the cylinder's arc (mesh side ``arc``, written by ``make_csm3.py``), StVK in
+plane strain under gravity from rest, undamped; ``PAPER``: the published tip A mean ± amplitude
+and frequency; ``error`` = max(|A_y/A_ref − 1|, |f/f_ref − 1|) (targets 0.3 %, 0.5 %).
 """
 
 import sys

@@ -1,16 +1,10 @@
 """The seed's energy study (§5.1, docs/validation.md#5-the-seeds-energy-study-51): energy plots of
 ``free_compressed`` and ``traction_release`` and how the total-energy fluctuation shrinks with
-the time step and the mesh.
+the time step and the mesh (symplectic Euler: a band of width O(Δt) without drift).
 
-Energies as in ``series.csv``; total = K + U + G − W is conserved by the exact dynamics, while
-symplectic Euler conserves a modified energy H̃ = H + ½ Δt Σ v·f + O(Δt²), so the total
-oscillates in a band of width O(Δt) without drift. Fluctuation = max − min of the total (for
-``traction_release`` from t = 0.25 s, after the release at 0.2 s), sampled every 1 ms, over the
-initial (``free_compressed``) or the largest (``traction_release``) elastic energy. Series: Δt
-halved on 14 × 4; h halved at Δt = 0.25 ms; both at a fixed Courant number (the seed's Fig. 18).
-Float64, 2 s; min det F recorded (refined ``traction_release`` meshes invert a corner triangle in
-StVK, so its mesh series also run with ``neo_hookean``). Writes ``energy_*.png`` and
-``energy.csv`` into --out and prints the table.
+Fluctuation = (max − min of total = K + U + G − W, for ``traction_release`` from t = 0.25 s) over
+the initial (``free_compressed``) or the largest elastic energy; float64, 2 s, sampled every 1 ms.
+Series: Δt halved on 14 × 4; h halved at Δt = 0.25 ms; both, Δt ∝ h. Writes energy.csv, .png.
 """
 
 import sys
@@ -29,6 +23,9 @@ RELEASE = 0.2  # traction_release: the traction stops here [s]
 DURATION, SAMPLE = 2.0, 1e-3  # [s]
 DTS, DT_FIXED = (1e-3, 5e-4, 2.5e-4, 1.25e-4, 6.25e-5), 2.5e-4  # [s]
 REFINE = (1, 2, 4, 8)  # cells = 14k × 4k
+TABLE = harness.Table(  # the row keys, their console widths and formats
+    ("scene", -16, ""), ("model", -11, ""), ("series", -6, ""), ("nx", 3, ""), ("ny", 3, ""),
+    ("dt", 9, ".3g"), ("fluctuation", 11, ".3e"), ("min_det_f", 9, ".3f"))
 WHAT = {"dt": "vs Δt (14 × 4)", "h": "vs h (Δt = 0.25 ms)", "both": "vs h with Δt ∝ h"}
 
 
@@ -136,11 +133,9 @@ def main(argv=None):
                           out="docs").parse_args(argv)
     quiet()
     rows, slopes = study(args.quick)
-    print(f"{'scene':17} {'model':11} {'series':6} {'cells':>7} {'dt [s]':>9} "
-          f"{'fluctuation':>11} {'min det F':>9}")
+    print(TABLE.header())
     for r in rows:
-        print(f"{r['scene']:17} {r['model']:11} {r['series']:6} {r['nx']:>3}x{r['ny']:<3} "
-              f"{r['dt']:9.3g} {r['fluctuation']:11.3e} {r['min_det_f']:9.3f}")
+        print(TABLE.row(*(r[key] for key, *_ in TABLE.columns)))
     for (name, model, series), s in slopes.items():
         text = f"{s:.2f}" if np.isfinite(s) else "none: triangles invert (min det F <= 0)"
         print(f"fitted slope, {name}, {model}, {WHAT[series]}: {text}")

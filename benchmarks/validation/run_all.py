@@ -1,12 +1,9 @@
-"""Regenerate every table and figure of docs/validation.md and the speed–accuracy study of
-docs/pareto.md for one device: one command per device.
+"""Regenerate every table and figure of docs/validation.md and docs/pareto.md for one device.
 
-On the CPU: beam.py, convergence.py, energy.py, cook.py (float64 accuracy studies, CPU only: their
-numbers do not depend on the device), csm3.py and ../pareto.py, in turn, printing their tables
-(about an hour on the shared 2-core development machine; --quick: a few minutes, coarse meshes
-and few candidates: a smoke test, not the documented numbers). On a GPU (``--device cuda``):
-csm3.py and pareto.py, the two whose wall times depend on the device (files ``csm3_<gpu>.*``
-and ``pareto_<gpu>.*``, e.g. ``pareto_h100.md``).
+On the CPU: beam.py, convergence.py, energy.py, cook.py (float64, device-independent), csm3.py and
+../pareto.py in turn (about an hour on the 2-core machine; --quick: minutes, a smoke test, not the
+documented numbers). On a GPU (``--device cuda``): csm3.py and pareto.py, whose wall times depend
+on the device (files ``csm3_<gpu>.*`` and ``pareto_<gpu>.*``, e.g. ``pareto_h100.md``).
 """
 
 import sys
