@@ -43,7 +43,7 @@ PANELS = (  # (row key, theory key, its reference lines {label: theory key}, y l
 TABLE = harness.Table(  # the row keys, their console widths and formats
     ("scheme", -8, ""), ("model", -7, ""), ("diagonal", -9, ""), ("nx", 4, ""), ("ny", 3, ""),
     ("triangles", 9, ""), ("dt", 9, ".3g"), ("static_steps", 12, ""), ("deflection", 10, ".6f"),
-    ("deflection_error", 16, "+.2%"), ("frequency", 9, ".6f"), ("frequency_error", 15, "+.2%"),
+    ("deflection_error", 16, ".2%"), ("frequency", 9, ".6f"), ("frequency_error", 15, ".2%"),
     ("wall_s", 6, ".0f"))
 
 

@@ -21,7 +21,7 @@ YOUNG, POISSON, SHEAR = 1.0, 1.0 / 3.0, 1.0 / 16.0  # [Pa], [-], [Pa]: a resulta
 DT, DENSITY = 1.0e6, 1.0e-12  # [s], [kg/m³]: a static step (inertia negligible)
 LEVELS, QUICK_LEVELS, SCHEMES = (2, 4, 8, 16, 32, 64), (2, 4, 8, 16), ("triangle", "edge")
 TABLE = harness.Table(("scheme", 8, ""), ("n", 4, ""), ("triangles", 9, ""), ("uy", 10, ".4f"),
-                      ("error", 8, "+.2%"), ("order", 6, ".2f"), ("seconds", 9, ".3f"),
+                      ("error", 8, ".2%"), ("order", 6, ".2f"), ("seconds", 9, ".3f"),
                       ("restep", 8, ".1e"))  # the CSV columns, their console widths and formats
 
 

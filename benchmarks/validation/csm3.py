@@ -37,7 +37,7 @@ COLUMNS = ("scheme", "diagonal", "cells", "nx", "ny", "triangles", "method", "pr
 TABLE = harness.Table(  # the row keys, their console widths and formats
     ("scheme", -8, ""), ("diagonal", -9, ""), ("cells", 7, ""), ("triangles", 9, ""),
     ("dt", 9, ".3e"), ("steps", 7, ""), ("uy_mean", 9, ".6f"), ("uy_amplitude", 12, ".6f"),
-    ("uy_amplitude_error", 18, "+.2%"), ("frequency", 9, ".4f"), ("frequency_error", 15, "+.2%"),
+    ("uy_amplitude_error", 18, ".2%"), ("frequency", 9, ".4f"), ("frequency_error", 15, ".2%"),
     ("ux_mean", 9, ".6f"), ("ux_amplitude", 12, ".6f"), ("wall_s", 7, ".2f"), ("failure", -7, ""))
 PERIOD_TABLE = harness.Table(*((key, max(len(key), 9), ".6g") for key in
                                (*PERIOD_COLUMNS, "uy_amplitude_error", "frequency_error")))
