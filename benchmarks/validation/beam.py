@@ -167,14 +167,13 @@ def plot(rows, th, limits, path):
         if not sel:
             continue
         ny = np.array([r["ny"] for r in sel])
-        ratios = [np.array([r[key] / th[ref] for r in sel]) for key, ref, *_ in PANELS]
-        for ax, y in zip(axes, ratios):
+        for ax, (key, ref, *_), m, style in zip(axes, PANELS, "os", ("-", "--")):
+            y = np.array([r[key] / th[ref] for r in sel])
             ax.plot(ny, y, marker=marker, color=color, ls=ls,
                     label=f"{scheme}, {model}, {diagonal}")
-        for y, (what, *_), m, style in zip(ratios, PANELS, "os", ("-", "--")):
-            if model == "linear":
+            if model == "linear":  # the third panel: the errors
                 axes[2].loglog(ny, 100 * np.abs(y - 1), marker=m, color=color, ls=style,
-                               label=f"{what}, {scheme}, {diagonal}")
+                               label=f"{key}, {scheme}, {diagonal}")
     ny = np.array([4, 20])
     axes[2].loglog(ny, 12.6 * (ny / 4.0) ** -2, "k:", lw=0.8, label="slope −2")
     axes[2].axhline(1.0, color="0.5", lw=0.8)

@@ -84,9 +84,8 @@ def orders(values) -> np.ndarray:
 def space_study(problem: str, levels, scheme: str = "triangle", diagonal: str | None = None,
                 tolerance: float = 1e-7, check_every: int = 200) -> list[dict]:
     """Rows of the probe u_y [m] at rest on each level n (``diagonal`` default: the problem's), the
-    Richardson limit of the last three, the error against it and the observed orders. The step
-    is 0.8 × the critical step, which scales exactly as 1/n on these self-similar meshes: found
-    once on the coarsest (power iteration is slow on the finest)."""
+    Richardson limit of the last three, the error against it and the observed orders; step 0.8 ×
+    the critical step, which scales as 1/n on these self-similar meshes (found on the coarsest)."""
     kind = dict(scheme=scheme, diagonal=diagonal or PROBLEMS[problem][7])
     n0, rows = levels[0], []
     crit0 = critical_step(static_scene(problem, n0, **kind))
@@ -145,8 +144,7 @@ def show(table, rows: list[dict], title: str) -> None:
 
 
 def plot(space: dict, times: dict, path):
-    """Space: |u_h − u∞| against h per problem (every scheme and diagonal); time: the error
-    against Δt per scheme."""
+    """|u_h − u∞| against h per problem and series; the error against Δt per scheme."""
     fig, axes = harness.figure(1, 3, figsize=(16, 4.6))
     from matplotlib.ticker import NullFormatter
 

@@ -52,18 +52,13 @@ class Config:
         return f"{self.nx}x{self.ny}"
 
 
-def mesh_file(nx: int, ny: int, diagonal: str = "right") -> Path:
-    """The .msh of the nx × ny mesh (written once per process into a temporary folder)."""
-    path = _MESH_DIR / f"csm3_{nx}x{ny}_{diagonal}.msh"
-    if not path.exists():
-        make_csm3.write_msh(path, nx, ny, diagonal)
-    return path
-
-
 def scene_dict(c: Config, dt: float = 1e-5, duration: float = 2.0) -> dict:
-    """The scene of ``scenes/csm3.toml`` for configuration ``c`` (step dt [s], duration [s])."""
-    return {"name": "csm3", "precision": c.precision,
-            "mesh": {"path": str(mesh_file(c.nx, c.ny, c.diagonal))},
+    """The scene of ``scenes/csm3.toml`` for configuration ``c`` (step dt [s], duration [s]), its
+    .msh written once per process into a temporary folder."""
+    mesh = _MESH_DIR / f"csm3_{c.cells}_{c.diagonal}.msh"
+    if not mesh.exists():
+        make_csm3.write_msh(mesh, c.nx, c.ny, c.diagonal)
+    return {"name": "csm3", "precision": c.precision, "mesh": {"path": str(mesh)},
             "scheme": {"strain": c.scheme},
             "material": {"model": "stvk", "young": YOUNG, "poisson": POISSON, "density": DENSITY,
                          "plane": "strain"},
@@ -90,15 +85,14 @@ def errors(est: dict) -> dict:
     return e
 
 
-def run(c: Config, device: str = "cpu", periods: int = 1, duration: float | None = None,
-        sample: float = SAMPLE) -> dict:
+def run(c: Config, device: str = "cpu", periods: int = 1, duration: float | None = None) -> dict:
     """Run configuration c from rest until ``periods`` + 1 minima of u_y (or for ``duration`` s)
     and return the history (t, ux, uy [m]), the estimates, their errors and the timings [s]."""
     start = time.perf_counter()
     limit = critical_dt(scene_omega_max(parse_scene(scene_dict(c))), c.method)
-    every = max(1, int(np.ceil(sample / (c.factor * limit) - 1e-9)))
+    every = max(1, int(np.ceil(SAMPLE / (c.factor * limit) - 1e-9)))
     total = duration if duration is not None else (periods + 0.6) * PERIOD_GUESS * 1.05
-    dt = sample / every
+    dt = SAMPLE / every
     sim = Simulation(parse_scene(scene_dict(c, dt, total)), device)
     build = time.perf_counter() - start
     out = sample_tip(sim, every, total, periods if duration is None else None)

@@ -31,9 +31,8 @@ WHAT = {"dt": "vs Δt (14 × 4)", "h": "vs h (Δt = 0.25 ms)", "both": "vs h wit
 
 def history(scene_name: str, dt: float, refine: int = 1, model: str = "stvk",
             duration: float = DURATION) -> np.ndarray:
-    """Frames of a built-in scene in float64 on 14k × 4k cells (k = refine), sampled every SAMPLE
-    seconds: shape [frames, 7], columns time, kinetic, elastic, gravity, external_work, total,
-    min_det_f."""
+    """A built-in scene in float64 on 14k × 4k cells (k = refine) every SAMPLE s: shape [frames, 7],
+    columns time [s], kinetic, elastic, gravity, external_work, total [J], min_det_f."""
     scene = load_scene(scene_name, ['precision="float64"', f"time.dt={dt!r}",
                                     f"mesh.cells=[{14 * refine},{4 * refine}]",
                                     f'material.model="{model}"'])
