@@ -136,7 +136,7 @@ def fitted_slope(x, y) -> float:
     return float(np.polyfit(np.log(x), np.log(y), 1)[0])
 
 
-def show(table, rows: list[dict], title: str) -> None:
+def show_table(table, rows: list[dict], title: str) -> None:
     """Print the title, the table's header and its columns (row keys) of each row."""
     print(f"{title}\n{table.header()}")
     for r in rows:
@@ -181,14 +181,13 @@ def main(argv=None):
         seed = scheme == "triangle" and diagonal == PROBLEMS[problem][7]
         levels = QUICK_LEVELS[problem] if args.quick else (full if seed else full[:-1])
         space[problem, scheme, diagonal] = rows = space_study(problem, levels, scheme, diagonal)
-        show(SPACE_TABLE, rows, f"space, {problem}, {scheme}, {diagonal} "
-             f"(u∞ = {rows[0]['reference']:.9g} m, Richardson)")
+        show_table(SPACE_TABLE, rows, f"space, {problem}, {scheme}, {diagonal}: u∞ = "
+                   f"{rows[0]['reference']:.9g} m (Richardson)")
     for scheme in SCHEMES:
         times[scheme] = rows = time_study(scheme=scheme)
         slope = fitted_slope(*([r[key] for r in rows] for key in ("dt", "error")))
-        show(TIME_TABLE, rows, f"time, cantilever_traction, {scheme}, T = {T_END} s (reference: "
-             f"Richardson from dt = {DT_REF:.3g} s and {2 * DT_REF:.3g} s, u_y = "
-             f"{rows[0]['reference']:.9g} m); fitted slope in time: {slope:.3f}")
+        show_table(TIME_TABLE, rows, f"time, cantilever_traction, {scheme}, T = {T_END} s: "
+                   f"u_ref = {rows[0]['reference']:.9g} m (Richardson), fitted slope {slope:.3f}")
     rows = [r for study in (space, times) for rs in study.values() for r in rs]
     harness.write_csv(args.out / "convergence.csv", rows, ["study", "scheme", "diagonal", "n",
                       "h", "dt", "steps", "probe_uy", "reference", "error", "order"])
