@@ -26,7 +26,8 @@ TABLE = harness.Table(("scheme", 8, ""), ("n", 4, ""), ("triangles", 9, ""), ("u
 
 
 def cook_mesh(n: int):
-    """The n × n mapped mesh of the panel (sides ``left`` and ``right``)."""
+    """n × n right-diagonal cells mapped by x = 48 s, y = 44 s + t (44 − 28 s) (sides ``left``,
+    ``right``; n even, so that (48, 52) is a vertex)."""
     from warp_fvm import rectangle
     from warp_fvm.core.mesh import build_mesh
 

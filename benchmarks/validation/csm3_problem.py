@@ -3,7 +3,8 @@
 
 The beam clamped on the cylinder's arc (mesh side ``arc``, written by ``make_csm3.py``), StVK in
 plane strain under gravity from rest, undamped; ``PAPER``: the published tip A mean ± amplitude
-and frequency; ``error`` = max(|A_y/A_ref − 1|, |f/f_ref − 1|) (targets 0.3 %, 0.5 %).
+and frequency; ``error`` = max(|A_y/A_ref − 1|, |f/f_ref − 1|) (targets 0.3 %, 0.5 %). ``wall_s``:
+the stepping loop (probe reads, failure checks); ``setup_s``: scene, mesh file, critical step [s].
 """
 
 import sys

@@ -1,6 +1,7 @@
 """The seed's energy study (§5.1, docs/validation.md#5-the-seeds-energy-study-51): energy plots of
 ``free_compressed`` and ``traction_release`` and how the total-energy fluctuation shrinks with
-the time step and the mesh (symplectic Euler: a band of width O(Δt) without drift).
+the time step and the mesh: symplectic Euler conserves H̃ = H + ½ Δt Σ v·f + O(Δt²), so the
+total oscillates in a band of width O(Δt) without drift.
 
 Fluctuation = (max − min of total = K + U + G − W, for ``traction_release`` from t = 0.25 s) over
 the initial (``free_compressed``) or the largest elastic energy; float64, 2 s, sampled every 1 ms.
