@@ -119,6 +119,8 @@ def _machine() -> dict:
     with contextlib.suppress(OSError, StopIteration):
         cpu = next(line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo")
                    if line.startswith("model name"))
+    if commit := os.environ.get("WARP_FVM_COMMIT", ""):  # a copy of the tree without its .git
+        return dict(cpu=cpu, cores=os.cpu_count(), commit=commit)
     commit = _command("git", "rev-parse", "--short=12", "HEAD")
     dirty = commit and _command("git", "status", "--porcelain", "--untracked-files=no")
     return dict(cpu=cpu, cores=os.cpu_count(), commit=commit + ("+dirty" if dirty else ""))
