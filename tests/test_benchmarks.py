@@ -112,6 +112,20 @@ def test_results_files_carry_the_header(tmp_path):
     assert harness.result_path("x", "cpu", "png") == BENCH / "results" / "x_cpu.png"
 
 
+def test_a_named_commit_stands_for_a_tree_without_its_history():
+    """WARP_FVM_COMMIT (set where the tree is a copy whose .git is stale) is the header's commit;
+    unset, the commit is git's."""
+    code = "import harness; print('commit=' + harness.header()['commit'])"
+    run = [sys.executable, "-c", code]
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(BENCH), str(ROOT)]))
+    named = subprocess.run(run, env=dict(env, WARP_FVM_COMMIT="0123abcd"), capture_output=True,
+                           text=True, check=True, cwd=BENCH).stdout.split("commit=")[-1].strip()
+    env.pop("WARP_FVM_COMMIT", None)
+    plain = subprocess.run(run, env=env, capture_output=True, text=True, check=True,
+                           cwd=BENCH).stdout.split("commit=")[-1].strip()
+    assert named == "0123abcd" and plain != "0123abcd"
+
+
 def test_sizes_and_options():
     assert harness.parse_sizes("14x4,50x12") == [("14x4", 14, 4), ("50x12", 50, 12)]
     a = harness.parser("doc", csv_file="x").parse_args(["--device", "cuda"])
@@ -147,9 +161,7 @@ def test_gpu_driver_records_a_hang_and_a_failure_and_goes_on(tmp_path):
 # commands: benchmarks/results/README.md). A file leaves this list when it is regenerated.
 LEGACY_RESULTS = {
     "benchmarks/results/" + name for name in (
-        "cluster_scaling_cpu_dev2core.csv", "compare_cpu_dev2core.csv", "compare_h100.csv",
-        "step_rate_cpu_h100_host.csv", "step_rate_h100.csv", "step_rate_h100_atomic.csv",
-        "step_rate_h100_f64.csv", "step_rate_h100_gather.csv", "sweep_rate_h100.csv")}
+        "cluster_scaling_cpu_dev2core.csv", "compare_cpu_dev2core.csv")}
 
 
 def _results_files():
