@@ -161,7 +161,7 @@ def test_gpu_driver_records_a_hang_and_a_failure_and_goes_on(tmp_path):
 # commands: benchmarks/results/README.md). A file leaves this list when it is regenerated.
 LEGACY_RESULTS = {
     "benchmarks/results/" + name for name in (
-        "cluster_scaling_cpu_dev2core.csv", "compare_cpu_dev2core.csv")}
+        "cluster_scaling_cpu_dev2core.csv",)}
 
 
 def _results_files():

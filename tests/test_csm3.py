@@ -92,3 +92,22 @@ def test_coarse_csm3_edge_scheme_near_the_paper_triangles_locked(cpu):
     # The swing starts at the top: u_y returns to about 0 (within 0.1 mm) and u_x is lowest
     # when u_y is.
     assert abs(edge["uy_max"]) < 1e-4 and edge["ux_mean"] < 0
+
+
+def test_a_blow_up_after_the_last_periodic_check_is_a_failure_not_an_estimate(cpu, monkeypatch):
+    """A run whose state overflows between two failure checks (here: no periodic check at all,
+    symplectic Euler at 2.5 × its critical step) is recorded as failed with NaN estimates,
+    never as a frequency read off non-finite samples."""
+    monkeypatch.setattr(csm3_problem, "CHECK_EVERY", 1e9)
+    r = csm3_problem.run(csm3_problem.Config(10, 2, "edge", factor=2.5), cpu, duration=0.2)
+    assert r["failure"]
+    assert all(np.isnan(r[k]) for k in ("frequency", "uy_amplitude", "frequency_error", "error"))
+
+
+def test_a_run_too_short_for_a_whole_period_is_a_failure_not_a_half_estimate(cpu):
+    """0.3 s from release holds no whole period of the swing (about 0.9 s): the run is recorded as
+    failed with every estimate NaN, not with a frequency and a NaN amplitude."""
+    r = csm3_problem.sample_tip(csm3_problem.Simulation(csm3_problem.parse_scene(
+        csm3_problem.scene_dict(csm3_problem.Config(10, 2), 5e-5, 0.3)), cpu), 20, 0.3, None)
+    assert r["failure"] == "no whole period of u_y in the samples"
+    assert all(np.isnan(r[k]) for k in ("frequency", "uy_amplitude", "uy_mean", "error"))

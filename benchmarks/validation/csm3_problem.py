@@ -124,12 +124,17 @@ def sample_tip(sim, every: int, total: float, periods: int | None = 1) -> dict:
                 low = peaks.extrema(t[:n + 1], y, "min")[:, 1] < 0.5 * (y.max() + y.min())
                 if np.sum(low) > periods:
                     break
+        sim.check(sim.diagnostics())  # the samples since the last check: a late blow-up
         wp.synchronize_device(sim.device)
     except SimulationFailure as exc:
         failure = str(exc)[:120]
     wall = time.perf_counter() - start
     t, u = t[:n + 1], u[:n + 1]
+    if not failure and not np.isfinite(u).all():
+        failure = f"non-finite tip sample at t = {t[~np.isfinite(u).all(axis=1)][0]:.3f} s"
     est = estimate(t, u[:, 0], u[:, 1], periods or 1) if not failure else estimate(t[:0], [], [])
+    if not failure and not np.isfinite([est["frequency"], est["uy_amplitude"]]).all():
+        failure, est = "no whole period of u_y in the samples", estimate(t[:0], [], [])
     return {"t": t, "ux": u[:, 0], "uy": u[:, 1], "dt": sim.dt, "steps": sim.step_count,
             "simulated": sim.time, "triangles": sim.model.triangle_count, "wall_s": wall,
             "setup_s": setup, "failure": failure, **est, **errors(est)}
