@@ -157,38 +157,24 @@ def test_gpu_driver_records_a_hang_and_a_failure_and_goes_on(tmp_path):
     assert "step_rate  6x2        resident           failed" in proc.stdout
 
 
-# Results recorded before the harness wrote its header (2026-12-13 to 15; their machines and
-# commands: benchmarks/results/README.md). A file leaves this list when it is regenerated.
-LEGACY_RESULTS = {
-    "benchmarks/results/" + name for name in (
-        "cluster_scaling_cpu_dev2core.csv",)}
-
-
 def _results_files():
     return sorted(p for p in list((BENCH / "results").rglob("*.csv")) + list(
         (ROOT / "docs").glob("*.csv")) + list((ROOT / "docs").glob("*.json")))
 
 
 def test_every_results_file_names_its_machine_warp_commit_and_date():
-    """Each CSV/JSON of results (benchmarks/results/, docs/) carries the harness header, but for
-    the named legacy files, which must still exist and still lack it (else leave the list)."""
-    missing, listed = [], set()
+    """Each CSV/JSON of results (benchmarks/results/, docs/) carries the harness header."""
+    missing = []
     for path in _results_files():
-        rel = path.relative_to(ROOT).as_posix()
         if path.suffix == ".json":
             keys = set(json.loads(path.read_text()).get("header", {}))
         else:
             with open(path) as f:
-                lines = [line for line in f if line.startswith("# ") and ":" in line]
-            keys = {line[2:].split(":", 1)[0] for line in lines}
-        complete = {"device", "warp", "commit", "date"} <= keys
-        if rel in LEGACY_RESULTS:
-            listed.add(rel)
-            assert not complete, f"{rel} has its header now: remove it from LEGACY_RESULTS"
-        elif not complete:
-            missing.append(rel)
+                keys = {line[2:].split(":", 1)[0] for line in f
+                        if line.startswith("# ") and ":" in line}
+        if not {"device", "warp", "commit", "date"} <= keys:
+            missing.append(path.relative_to(ROOT).as_posix())
     assert not missing, f"results without device/warp/commit/date: {missing}"
-    assert listed == LEGACY_RESULTS, sorted(LEGACY_RESULTS - listed)
 
 
 def test_a_child_measures_its_own_peak_memory_not_its_parents():
