@@ -58,7 +58,7 @@ MAX_RESULT_BYTES = 2**20  # a variant's result.json
 # c0 (Dask round trip, stacking and capturing the model, opening files: 19-36 ms there); it stays
 # under 5 % when the task lasts at least 19 c0 (MIN_TASK_SECONDS, from the highest c0 seen). A
 # variant costs about its triangle-steps / STEP_RATE plus FRAME_SECONDS per output frame
-# (diagnostics, checks, its series row, on the host; 0.15-0.27 ms measured). The CUDA values are
+# (diagnostics, checks, its series row, on the host; 0.07-0.35 ms measured). The CUDA values are
 # estimates, no farmed GPU run was made for them: c0 assumed 0.2 s, the step rate that of a
 # stacked batch of 3e5 triangles launched on an H200 (1.1e10, benchmarks/results/
 # sweep_rate_h200.csv; resident 2.2e10), and a batch need not hold more than FILL_TRIANGLES
