@@ -213,6 +213,13 @@ class Table:
         return " ".join(format(v, align + spec)
                         for v, (_, align, spec) in zip(values, self.columns))
 
+    def keys(self) -> list[str]:
+        return [name for name, _, _ in self.columns]
+
+    def line(self, row: dict) -> str:
+        """The row of ``row``'s values under the column headers (its keys)."""
+        return self.row(*(row[name] for name in self.keys()))
+
 
 def rate_table() -> Table:
     """The step-rate table: cells, triangles and the ``rate_cells`` values."""

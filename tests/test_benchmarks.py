@@ -91,7 +91,9 @@ def test_table_matches_the_hand_written_format():
     assert table.row("14x4", tris, *harness.rate_cells(per_step, tris)) == (
         f"{'14x4':>10} {tris:>10} {per_step * 1e6:>10.2f} {1 / per_step:>12,.0f} "
         f"{tris / per_step:>12.3g}")
-    assert harness.Table(("a", -4, ""), ("b", 3, "d")).row("x", 7) == "x      7"
+    keyed = harness.Table(("a", -4, ""), ("b", 3, "d"))
+    assert keyed.row("x", 7) == "x      7" and keyed.keys() == ["a", "b"]
+    assert keyed.line({"b": 7, "a": "x", "c": "not a column"}) == "x      7"
 
 
 def test_results_files_carry_the_header(tmp_path):

@@ -214,7 +214,7 @@ def beam_row(scheme, model, diagonal, ny, th) -> dict:
            "static_steps": steps, "deflection": -uy, "frequency": f,
            "mean_of_vibration": -mean, "wall_s": time.perf_counter() - start,
            "deflection_error": -uy / th["delta_t"] - 1, "frequency_error": f / th["f_t"] - 1}
-    print(TABLE.row(*(row[key] for key, *_ in TABLE.columns)), flush=True)
+    print(TABLE.line(row), flush=True)
     return row
 
 

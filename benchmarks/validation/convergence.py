@@ -140,7 +140,7 @@ def show_table(table, rows: list[dict], title: str) -> None:
     """Print the title, the table's header and its columns (row keys) of each row."""
     print(f"{title}\n{table.header()}")
     for r in rows:
-        print(table.row(*(r[key] for key, *_ in table.columns)), flush=True)
+        print(table.line(r), flush=True)
 
 
 def plot(space: dict, times: dict, path):

@@ -101,8 +101,8 @@ def main(argv=None):
     print(f"Cook's membrane, u_y at {POINT} against {REFERENCE} (float64, CPU)\n"
           f"{TABLE.header()}")
     for r in rows:
-        print(TABLE.row(*(r[key] for key, *_ in TABLE.columns)))
-    harness.write_csv(args.out / "cook.csv", rows, [key for key, *_ in TABLE.columns])
+        print(TABLE.line(r))
+    harness.write_csv(args.out / "cook.csv", rows, TABLE.keys())
     plot(rows, args.out / "cook.png")
     print(f"wrote {args.out / 'cook.csv'}")
 

@@ -59,11 +59,6 @@ def limit(rows: list[dict], key: str) -> tuple[float, float]:
     return float(c + (c - b) / (2.0**q - 1.0)), float(p)
 
 
-def show_row(table, row: dict) -> None:
-    """Print the table's columns (row keys) of ``row``."""
-    print(table.row(*(row[key] for key, *_ in table.columns)), flush=True)
-
-
 def study(device: str, quick: bool = False) -> tuple[list[dict], dict, dict]:
     """CSV rows of every mesh of every series (printed as a table), their limits, the long run."""
     warm_up(device)
@@ -76,7 +71,7 @@ def study(device: str, quick: bool = False) -> tuple[list[dict], dict, dict]:
             r = results[scheme, diagonal, nx, ny] = run(c, device)
             sel.append({"device": device, **{k: getattr(c, k) for k in COLUMNS if hasattr(c, k)},
                         **{k: r[k] for k in COLUMNS if k in r}})
-            show_row(TABLE, sel[-1])
+            print(TABLE.line(sel[-1]), flush=True)
         rows += sel
         limits[scheme, diagonal] = {k: limit(sel, k) for k in QUANTITIES}
     long = None
@@ -165,11 +160,11 @@ def main(argv=None):
         print(f"{LONG.scheme} {LONG.cells}, {LONG_DURATION:g} s, each whole period:\n"
               f"{PERIOD_TABLE.header()}")
         for e in long["periods"]:
-            show_row(PERIOD_TABLE, {**e, **errors(e)})
+            print(PERIOD_TABLE.line({**e, **errors(e)}))
     scene = scene_run(device, a.repeats)
     print(f"scenes/csm3.toml: stepping {', '.join(f'{w:.2f}' for w in scene['walls'])} s (the "
           f"row: the best), setup {scene['setup_s']:.2f} s")
-    show_row(TABLE, {**scene, "diagonal": "right"})
+    print(TABLE.line({**scene, "diagonal": "right"}))
     out, suffix = a.out, harness.device_tag(device)  # suffix "" on the CPU, "_h100" on an H100
     summary = [dict(scheme=s, diagonal=d, cells="limit", **{k: v for k, (v, _) in lim.items()},
                     **{f"{k}_order": o for k, (_, o) in lim.items()}, device=device)

@@ -135,7 +135,7 @@ def main(argv=None):
     rows, slopes = study(args.quick)
     print(TABLE.header())
     for r in rows:
-        print(TABLE.row(*(r[key] for key, *_ in TABLE.columns)))
+        print(TABLE.line(r))
     for (name, model, series), s in slopes.items():
         text = f"{s:.2f}" if np.isfinite(s) else "none: triangles invert (min det F <= 0)"
         print(f"fitted slope, {name}, {model}, {WHAT[series]}: {text}")
