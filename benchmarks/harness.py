@@ -20,6 +20,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results"
+DOCS = HERE.parent / "docs"
 GPU_MODELS = ("h100", "h200", "a100", "l40", "b200")
 
 
@@ -261,7 +262,8 @@ def parser(doc: str, *, device: bool = True, quick: str | None = None,
     if quick:
         p.add_argument("--quick", action="store_true", help=quick)
     if out is not None:
-        p.add_argument("--out", type=Path, default=Path(out), help="output folder")
+        p.add_argument("--out", type=Path, default=HERE.parent / out,  # relative: to the repo
+                       help="output folder")
     if csv_file:
         p.add_argument("--csv", type=Path, help=f"table as CSV (default: benchmarks/results/"
                                                  f"{csv_file}_<device>.csv)")

@@ -180,7 +180,7 @@ def main(argv=None):
     harness.write_csv(out / f"{stem}.csv", rows, COLUMNS, device=device)
     pareto_report.plot(rows, notes, out / f"{stem}.png", a.device)
     flags = {f" --device {a.device}": a.device != "cpu", " --quick": a.quick,
-             f" --out {a.out}": str(a.out) != "docs"}
+             f" --out {a.out}": a.out.resolve() != harness.DOCS}
     command = "python benchmarks/pareto.py" + "".join(f for f, on in flags.items() if on)
     pareto_report.write_md(rows, notes, out / f"{stem}.md", stem, command, a.device, a.quick)
     print(f"wrote {out}/{stem}.csv, {stem}.png, {stem}.md in {notes['runtime_s']:.0f} s")

@@ -93,7 +93,7 @@ def plot(path: Path, rows: list[dict]) -> None:
 def main(argv=None) -> None:
     p = harness.parser(__doc__.split("\n")[0], quick="0.3 s of beam time, small meshes")
     p.add_argument("--sizes", help="cost meshes NXxNY,... (default 14x4,200x50; CUDA: 1M, 2M too)")
-    p.add_argument("--out", type=Path, default=Path("benchmarks/results/precision"))
+    p.add_argument("--out", type=Path, default=harness.RESULTS / "precision")
     a = p.parse_args(argv)
     device = harness.init_device(a.device)
     out = lambda suffix: a.out.with_name(a.out.name + suffix)  # noqa: E731

@@ -134,6 +134,9 @@ def test_sizes_and_options():
     assert a.device == "cuda" and harness.csv_path(a, "cpu") == BENCH / "results" / "x_cpu.csv"
     a = harness.parser("doc", csv_file="x").parse_args(["--csv", "y.csv"])
     assert harness.csv_path(a, "cpu") == Path("y.csv")
+    # --out defaults name the repository's folders wherever the script is started from
+    assert harness.parser("doc", out="docs").parse_args([]).out == ROOT / "docs" == harness.DOCS
+    assert harness.parser("doc", out=harness.RESULTS).parse_args([]).out == BENCH / "results"
 
 
 def test_gpu_driver_records_a_hang_and_a_failure_and_goes_on(tmp_path):
