@@ -266,6 +266,26 @@ def _series(folder):
     return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
 
 
+def test_cuda_3d_paraview_series_holds_the_cpu_stress_of_its_positions(tmp_path):
+    """``run_scene3d(vtk=True)`` on the GPU: the last VTU's Cauchy stress is that of its own
+    positions (rest + displacement) evaluated by the CPU model, to float64 round-off."""
+    import meshio
+
+    from warp_fvm.io.vtk import read_pvd
+    from warp_fvm.sim.run3d import build, run_scene3d
+
+    scene = load_scene(SCENES / "cantilever_3d.toml", ['precision="float64"',
+                                                       "time.duration=0.02"])
+    launching(f"3D cantilever {scene.mesh.tet_count} tets with --vtk, float64, cuda:0")
+    result = run_scene3d(scene, "cuda:0", tmp_path, usd=False, vtk=True)
+    assert result.failure is None and result.output_error is None
+    last = meshio.read(tmp_path / read_pvd(tmp_path / "cantilever_3d.pvd")[-1][1])
+    sigma = last.cell_data["stress"][0].reshape(-1, 3, 3)
+    cpu = build(scene, "cpu")[0].element_stress(last.points + last.point_data["displacement"])
+    assert np.abs(sigma).max() > 0
+    np.testing.assert_allclose(sigma, cpu, rtol=0, atol=1e-9 * np.abs(cpu).max())
+
+
 @pytest.mark.parametrize("precision, atol", [("float64", 1e-9), ("mixed", 1e-4)])
 def test_cuda_3d_cantilever_matches_cpu(tmp_path, precision, atol):
     """The tet path (``sim/run3d.py``: TetModel, explicit solver, chunked graphs) on the GPU

@@ -627,3 +627,30 @@ def test_cook_membrane_slab_converges_to_the_published_value():
     assert np.log2(coarse["error"] / fine["error"]) > 1.2
     for r in (coarse, fine):
         assert 0.0 < r["uy_spread_z"] < 1e-4 * abs(r["uy"])
+
+
+@pytest.mark.parametrize("precision", ["float32", "mixed", "float64"])
+def test_element_stress_is_the_cauchy_stress_of_a_homogeneous_deformation(precision):
+    """x = F X on a jittered box: every tet's σ equals F S Fᵀ / det F of StVK, S = λ tr(E) I +
+    2μE (3D Lamé constants), to the compute precision's round-off."""
+    mesh = _jitter(box(1.0, 0.5, 0.5, cells=(3, 2, 2)), 0.2)
+    model = ModelBuilder(mesh, StVK(**MAT), precision=precision).finalize("cpu")
+    F = np.array([[1.2, 0.1, 0.0], [0.0, 0.9, 0.05], [0.02, 0.0, 1.1]])
+    sigma = model.element_stress(model.rest @ F.T)
+    nu, young = MAT["poisson"], MAT["young"]
+    lam, mu = young * nu / ((1 + nu) * (1 - 2 * nu)), young / (2 * (1 + nu))
+    E = 0.5 * (F.T @ F - np.eye(3))
+    expected = F @ (lam * np.trace(E) * np.eye(3) + 2 * mu * E) @ F.T / np.linalg.det(F)
+    assert sigma.shape == (mesh.tet_count, 3, 3) and sigma.dtype == np.float64
+    rtol = 1e-12 if precision == "float64" else 2e-6
+    assert np.abs(sigma - expected).max() <= rtol * np.abs(expected).max()
+
+
+def test_von_mises_counts_every_shear_component():
+    """A pure shear τ in any of the three planes has σ_vm = √3 τ (2D stresses have only xy)."""
+    from warp_fvm.core.fields import von_mises
+
+    sigma = np.zeros((3, 3, 3))
+    for k, (i, j) in enumerate(((0, 1), (1, 2), (2, 0))):
+        sigma[k, i, j] = sigma[k, j, i] = 2.0
+    assert von_mises(sigma) == pytest.approx(2.0 * np.sqrt(3.0), rel=1e-15)

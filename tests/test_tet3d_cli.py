@@ -90,7 +90,7 @@ def test_2d_only_and_bad_options_exit_2(tmp_path, capfd, edits, words):
     assert not (tmp_path / "o" / "series.csv").exists()
 
 
-@pytest.mark.parametrize("flag", [["--vtk"], ["--usd-thickness", "0.1"],
+@pytest.mark.parametrize("flag", [["--usd-color", "energy"], ["--usd-thickness", "0.1"],
                                   ["--checkpoint-every", "2"], ["--assembly", "gather"]])
 def test_2d_only_flags_exit_2(tmp_path, capfd, flag):
     assert main(["run", "cantilever_3d", "--out", str(tmp_path / "o"), *flag]) == 2
@@ -222,3 +222,42 @@ def test_sweep_of_a_3d_scene_exits_2(tmp_path, capfd):
     assert main(["sweep", "cantilever_3d", "--out", str(tmp_path / "s"), "--set",
                  "material.young=[1e7,2e7]"]) == 2
     assert "sweeps are 2D only" in one_error_line(capfd)
+
+
+def test_cantilever_3d_writes_a_paraview_series_that_matches_its_series(tmp_path):
+    """``--vtk`` on a 3D scene: one VTU of tets per output frame at the series' times; the probe
+    vertex's displacement is the series' probe u; Σ V_e Ψ_e is its elastic energy; σ is
+    symmetric, det F > 0; ``--vtk-compress zlib`` holds the same arrays."""
+    import meshio
+
+    from warp_fvm.io.vtk import read_pvd
+
+    runs = {}
+    for compress in ("none", "zlib"):
+        out = runs[compress] = tmp_path / compress
+        assert main(["run", "cantilever_3d", "--out", str(out), "--no-usd", "--vtk",
+                     "--vtk-compress", compress, "--set", "time.duration=0.02",
+                     "--set", "time.output_every=20", "--quiet"]) == 0
+    with open(runs["none"] / "series.csv") as f:
+        series = np.array(list(csv.reader(f))[1:], dtype=float)
+    frames = read_pvd(runs["none"] / "cantilever_3d.pvd")
+    assert [t for t, _ in frames] == pytest.approx(series[:, 1].tolist(), rel=1e-12)
+    last = meshio.read(runs["none"] / frames[-1][1])
+    scene = load_scene(SCENES / "cantilever_3d.toml")
+    assert last.cells[0].type == "tetra" and len(last.cells[0].data) == scene.mesh.tet_count
+    X, tets = last.points, last.cells[0].data
+    u, cell = last.point_data["displacement"], last.cell_data
+    probe = np.argmin(np.sum((X - np.asarray(scene.probe)) ** 2, axis=1))
+    assert u[probe] == pytest.approx(series[-1, 8:11], rel=1e-9, abs=1e-15)
+    d = X[tets[:, 1:]] - X[tets[:, :1]]
+    volume = np.linalg.det(d) / 6.0
+    assert (volume > 0).all()
+    assert np.dot(volume, cell["energy_density"][0]) == pytest.approx(series[-1, 3], rel=1e-9)
+    sigma = cell["stress"][0].reshape(-1, 3, 3)
+    # symmetric to the round-off of P Fᵀ in the scene's float32 compute precision (ε 1.2e-7)
+    assert np.abs(sigma - sigma.transpose(0, 2, 1)).max() <= 1e-6 * np.abs(sigma).max()
+    assert (cell["det_f"][0] > 0).all() and (cell["von_mises"][0] > 0).any()
+    packed = meshio.read(runs["zlib"] / frames[-1][1])
+    for name in ("energy_density", "stress", "von_mises", "det_f"):
+        np.testing.assert_array_equal(packed.cell_data[name][0], cell[name][0])
+    np.testing.assert_array_equal(packed.point_data["displacement"], u)

@@ -12,7 +12,7 @@ from .console import Progress, report, select_device
 
 def two_d_only_flags(args) -> list[str]:
     """The 2D-only command-line options that ``args`` sets."""
-    flags = [("--vtk", args.vtk), ("--usd-thickness", args.usd_thickness != 0.0),
+    flags = [("--usd-thickness", args.usd_thickness != 0.0),
              ("--usd-color", args.usd_color != "none"),
              ("--checkpoint-every", args.checkpoint_every is not None),
              ("--assembly", args.assembly != "atomic"), ("--stepping", args.stepping == "resident"),
@@ -32,7 +32,8 @@ def cmd_run3d(scene, args) -> int:
     out = check_out_dir(args.out if args.out is not None else Path("out") / scene.name)
     device = select_device(args.device)
     progress = None if args.quiet else Progress()
-    result = run_scene3d(scene, device, out, usd=not args.no_usd, overwrite=args.overwrite,
+    result = run_scene3d(scene, device, out, usd=not args.no_usd, vtk=args.vtk,
+                         vtk_compress=args.vtk_compress, overwrite=args.overwrite,
                          on_frame=progress, should_stop=interrupts.requested)
     if progress is not None:
         progress.close()

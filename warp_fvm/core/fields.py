@@ -110,11 +110,12 @@ def eval_fields(model, state_or_x) -> Fields:
 
 
 def von_mises(cauchy: np.ndarray) -> np.ndarray:
-    """von Mises stress [Pa] of Cauchy stresses [T, 3, 3] (see the module docstring)."""
+    """von Mises stress [Pa] of Cauchy stresses [T, 3, 3]: the module docstring's formula plus
+    3 (σ_yz² + σ_zx²), which are zero in 2D (tets, ``io/vtk.py``, have them)."""
     sxx, syy, szz = cauchy[:, 0, 0], cauchy[:, 1, 1], cauchy[:, 2, 2]
-    sxy = 0.5 * (cauchy[:, 0, 1] + cauchy[:, 1, 0])
+    sxy, syz, szx = (0.5 * (cauchy[:, i, j] + cauchy[:, j, i]) for i, j in ((0, 1), (1, 2), (2, 0)))
     return np.sqrt(0.5 * ((sxx - syy) ** 2 + (syy - szz) ** 2 + (szz - sxx) ** 2)
-                   + 3.0 * sxy**2)
+                   + 3.0 * (sxy**2 + syz**2 + szx**2))
 
 
 def nodal_forces(model, x: np.ndarray, time: float) -> np.ndarray:

@@ -9,7 +9,8 @@ accumulated atomically, exactly as the triangle kernels of ``kernels.py`` (which
 for ``make_kernels(..., dim=3)`` and owns the loads, state and control structs of both
 dimensions). D is formed in the state precision and cast to the compute precision.
 
-Diagnostics: ``element_fields`` gives Ψ(F_e) [J/m³] and det F_e per tet.
+Diagnostics: ``element_fields`` gives Ψ(F_e) [J/m³] and det F_e per tet, ``element_stress`` the
+Cauchy stress σ_e = P(F_e) F_eᵀ / det F_e [Pa] (the ParaView series, ``io/vtk.py``).
 """
 
 
@@ -55,5 +56,14 @@ def tet_force_kernels(Elements, law, lame_lam, lame_mu, vec, veca, matc, options
         psi[tid] = wp.float64(law.energy(F, lame_lam(e, tid), lame_mu(e, tid)))
         det[tid] = wp.float64(wp.determinant(F))
 
+    @wp.kernel(module="unique", module_options=options)
+    def element_stress(e: Elements, x: wp.array(dtype=vec), sigma: wp.array(dtype=wp.mat33d)):
+        """sigma[e] = P(F_e) F_eᵀ / det F_e, the Cauchy stress [Pa] (float64)."""
+        tid = wp.tid()
+        F = deformation_gradient(e, e.tet[tid], x, tid)
+        P = law.pk1(F, lame_lam(e, tid), lame_mu(e, tid))
+        sigma[tid] = wp.mat33d(P @ wp.transpose(F)) / wp.float64(wp.determinant(F))
+
     return SimpleNamespace(deformation_gradient=deformation_gradient, tet_forces=tet_forces,
-                           elastic_forces=elastic_forces, element_fields=element_fields)
+                           elastic_forces=elastic_forces, element_fields=element_fields,
+                           element_stress=element_stress)

@@ -135,6 +135,16 @@ class TetModel(ModelBase):
                   inputs=[self.elements, x, psi, det], device=self.device)
         return psi.numpy(), det.numpy()
 
+    def element_stress(self, x) -> np.ndarray:
+        """Cauchy stress σ_e = P F_eᵀ / det F_e [Pa] of each tet at positions x (device array or
+        numpy), float64 [tet_count, 3, 3]."""
+        if not isinstance(x, wp.array):
+            x = self._array(np.asarray(x, dtype=self.precision.state_np), self.k.vec)
+        sigma = wp.zeros(self.tet_count, dtype=wp.mat33d, device=self.device)
+        wp.launch(self.k.forces.element_stress, self.tet_count,
+                  inputs=[self.elements, x, sigma], device=self.device)
+        return sigma.numpy()
+
     def elastic_energy(self, x) -> tuple[float, float]:
         """(Σ_e V_e Ψ(F_e) [J], min_e det F_e) at positions x (device array or numpy)."""
         psi, det = self.element_fields(x)

@@ -1,12 +1,13 @@
 """ParaView time series: ``DIR/vtk/frame_0000.vtu``, ... and the index ``DIR/<name>.pvd``.
 
 Each VTU (VTK XML UnstructuredGrid, written here without meshio) holds the mesh in material
-(rest) coordinates, z = 0, with
+(rest) coordinates (a triangle mesh at z = 0, or tetrahedra) with
 
-* point data ``displacement`` x − X [m] and ``velocity`` v [m/s], 3 components (z = 0): in
+* point data ``displacement`` x − X [m] and ``velocity`` v [m/s], 3 components (z = 0 in 2D): in
   ParaView, *Warp By Vector* with ``displacement`` (scale 1) shows the deformed body;
-* cell data ``energy_density`` Ψ [J/m²], ``stress`` (Cauchy σ [Pa], 9 components xx, xy, xz, yx,
-  …, zz, which ParaView reads as a tensor; σ_zz as in ``fields``), ``von_mises`` [Pa], ``det_f``.
+* cell data ``energy_density`` Ψ [J/m² in 2D, J/m³ in 3D], ``stress`` (Cauchy σ [Pa], 9
+  components xx, xy, xz, yx, …, zz, which ParaView reads as a tensor; in 2D σ_zz as in
+  ``fields``), ``von_mises`` [Pa], ``det_f``.
 
 All arrays are float64 (connectivity int64) in one ``AppendedData`` block, ``encoding="raw"``
 with UInt64 size headers: a frame is a few memory copies, and the geometry's bytes (points,
@@ -43,15 +44,15 @@ MAX_PVD_BYTES = 2**30  # an index read back by resume (10^7 frames)
 QUEUE_FRAMES = 4  # frames waiting for the background writer at most
 COMPRESSION = ("none", "zlib")
 BLOCK = 1 << 15  # uncompressed bytes per zlib block, as VTK writes them
-_VTK_TRIANGLE = 5
+VTK_CELL = {3: 5, 4: 10}  # vertices per cell: VTK_TRIANGLE, VTK_TETRA
 POINT_ARRAYS = ("displacement", "velocity")
 CELL_ARRAYS = ("energy_density", "stress", "von_mises", "det_f")
 
 
 def _lift(a: np.ndarray) -> np.ndarray:
-    """[n, 2] → [n, 3] float64 with z = 0."""
+    """[n, 2 or 3] → [n, 3] float64 (z = 0 for 2D points)."""
     out = np.zeros((len(a), 3))
-    out[:, :2] = a
+    out[:, :a.shape[1]] = a
     return out
 
 
@@ -114,8 +115,9 @@ class VtkWriter:
     """Write the frames of one run; ``keep_until`` [s] continues an earlier series (resume),
     keeping its frames up to that time and deleting the later ones.
 
-    rest: material positions X [n, 2] m; triangles [T, 3] (counter-clockwise); compress:
-    ``none`` (raw binary) or ``zlib``; background: write the files on a worker thread.
+    rest: material positions X [n, 2] m and triangles [T, 3] (counter-clockwise), or X [n, 3]
+    and tets [T, 4] (positive); compress: ``none`` (raw binary) or ``zlib``; background: write
+    the files on a worker thread.
     """
 
     def __init__(self, out_dir: str | Path, name: str, rest: np.ndarray, triangles: np.ndarray,
@@ -128,11 +130,11 @@ class VtkWriter:
         with output_errors(self.out_dir / FRAME_DIR):
             (self.out_dir / FRAME_DIR).mkdir(parents=True, exist_ok=True)
         self.rest = np.asarray(rest, dtype=np.float64)
-        tri = np.asarray(triangles, dtype="<i8")
-        self.n, self.t = len(self.rest), len(tri)
-        self._geometry = [_block(_lift(self.rest), compress), _block(tri.ravel(), compress),
-                          _block(3 * np.arange(1, self.t + 1, dtype="<i8"), compress),
-                          _block(np.full(self.t, _VTK_TRIANGLE, dtype="<u1"), compress)]
+        cells = np.asarray(triangles, dtype="<i8")
+        self.n, (self.t, corners) = len(self.rest), cells.shape
+        self._geometry = [_block(_lift(self.rest), compress), _block(cells.ravel(), compress),
+                          _block(corners * np.arange(1, self.t + 1, dtype="<i8"), compress),
+                          _block(np.full(self.t, VTK_CELL[corners], dtype="<u1"), compress)]
         self._header = None  # the XML before the appended data (fixed sizes: built once)
         self.entries: list[tuple[float, str]] = []  # (time [s], file relative to out_dir)
         self._saved = -1
@@ -204,7 +206,7 @@ class VtkWriter:
     def add_frame(self, time: float, positions: np.ndarray, velocities: np.ndarray,
                   energy_density: np.ndarray, cauchy: np.ndarray, von_mises: np.ndarray,
                   det_f: np.ndarray, *, owned: bool = False) -> Path:
-        """Queue (or write) the next frame file: positions, velocities [n, 2]; energy_density,
+        """Queue (or write) the next frame file: positions, velocities [n, 2 or 3]; energy_density,
         von_mises, det_f [T]; cauchy [T, 3, 3]. Returns its path. The arrays are copied for the
         background writer unless ``owned`` (the caller never changes them afterwards)."""
         copy = ((lambda a: np.asarray(a, dtype="<f8")) if owned  # noqa: E731

@@ -1,4 +1,5 @@
-"""Run a 3D scene (``io/scene3d.Scene3D``) into a run folder: ``series.csv`` and ``<name>.usd``.
+"""Run a 3D scene (``io/scene3d.Scene3D``) into a run folder: ``series.csv``, ``<name>.usd`` and,
+with ``vtk``, the ParaView series ``vtk/frame_NNNN.vtu`` + ``<name>.pvd``.
 
 The smallest honest path through the 2D machinery: the ``TetModel`` (``core/model3d.py``) is
 stepped by the explicit solvers of ``solvers/explicit.py``, the steps between two frames
@@ -9,12 +10,15 @@ frame (every ``output_every`` steps, and the last step) the energies and the pro
 displacement go to ``series.csv`` (``io/series.SeriesWriter``: the 2D columns with probe_uz
 after them; ``elastic`` is Σ V_e Ψ_e [J]), the boundary surface to the USD stage
 (``io/usd.UsdWriter``: a time-sampled ``UsdGeom.Mesh`` of the boundary faces, outward wound,
-``elasticEnergyDensity`` there being Ψ [J/m³] of the tet under each face), and the frame is
+``elasticEnergyDensity`` there being Ψ [J/m³] of the tet under each face), the whole tet mesh
+to the ParaView series (``io/vtk.VtkWriter``: displacement and velocity per vertex; Ψ [J/m³], the
+Cauchy stress σ = P Fᵀ / det F, von Mises and det F per tet; its index rewritten every
+``FLUSH_SECONDS`` and at the end), and the frame is
 checked by the 2D failure detector (non-finite state, spurious energy growth; inverted tets are
 judged here the same way as triangles there). Exit codes as in 2D: bad input 2, a failure 3,
 a write error 4, interrupted 130.
 
-Not supported in 3D yet: checkpoints and ``resume``, sweeps, VTU, energy.png,
+Not supported in 3D yet: checkpoints and ``resume``, sweeps, energy.png,
 USD slabs and colours, the implicit, gather and resident solvers, ``until_static``, probes
 other than one nearest vertex, the round-off floor of the energy check.
 """
@@ -31,12 +35,15 @@ import warp as wp
 
 from ..core.builder import ModelBuilder
 from ..core.diagnostics import Frame
+from ..core.fields import von_mises
 from ..core.tetmesh import boundary_faces_and_owners
 from ..errors import OutputError, SceneError, SimulationFailure
 from ..io import layout
 from ..solvers import SOLVERS
 from .checks import FailureDetector
 from .simulation import Stepper
+
+FLUSH_SECONDS = 5.0  # [s] of wall time between rewrites of the ParaView index, as in 2D
 
 
 def build(scene, device):
@@ -129,10 +136,22 @@ class _Run(Stepper):
         return self.model.element_fields(self.state.x)[1]
 
 
-def run_scene3d(scene, device, out_dir, *, usd: bool = True, overwrite: bool = False,
-                on_frame=None, should_stop=None) -> Result3D:
+@dataclass(frozen=True)
+class Outputs3D:
+    """usd: the boundary-surface stage; vtk: the ParaView series (``vtk_compress``: ``none`` or
+    ``zlib``)."""
+
+    usd: bool = True
+    vtk: bool = False
+    vtk_compress: str = "none"
+
+
+def run_scene3d(scene, device, out_dir, *, usd: bool = True, vtk: bool = False,
+                vtk_compress: str = "none", overwrite: bool = False, on_frame=None,
+                should_stop=None) -> Result3D:
     """Run ``scene`` into ``out_dir`` (module docstring); ``on_frame(step, total, time)`` after
     each frame; ``should_stop()`` ends the run between frames."""
+    outputs = Outputs3D(usd, vtk, vtk_compress)
     out = Path(out_dir)
     model, solver, dt = build(scene, device)
     if not (math.isfinite(dt) and dt > 0):
@@ -153,12 +172,14 @@ def run_scene3d(scene, device, out_dir, *, usd: bool = True, overwrite: bool = F
             raise SceneError(f"holds another run's files ({held[0].name}, ...): use --overwrite "
                              f"to replace them", str(out))
         layout.remove_run(out, [scene.name])
-        _loop(scene, model, solver, dt, total, every, out, usd, result, on_frame, should_stop)
+        _loop(scene, model, solver, dt, total, every, out, outputs, result, on_frame,
+              should_stop)
     return result
 
 
-def _loop(scene, model, solver, dt, total, every, out, usd, result, on_frame, should_stop):
+def _loop(scene, model, solver, dt, total, every, out, outputs, result, on_frame, should_stop):
     from ..io.series import SeriesWriter
+    from ..io.vtk import VtkWriter
 
     run = _Run(scene.name, model, solver, dt)
     probe = int(np.argmin(np.sum((model.rest - np.asarray(scene.probe)) ** 2, axis=1)))
@@ -167,14 +188,17 @@ def _loop(scene, model, solver, dt, total, every, out, usd, result, on_frame, sh
     local = local.reshape(faces.shape)
     detector = _Detector(scene.energy_growth, model.law.survives_inversion)
     series = SeriesWriter(out / "series.csv", extra=("probe_uz",))
-    writer = None
+    writer = vtk = None
     try:
-        if usd:
+        if outputs.usd:
             from ..io.usd import UsdWriter
 
             writer = UsdWriter(out / f"{scene.name}.usd", scene.name, local,
                                1.0 / (dt * every))
-        step, frame_index = 0, 0
+        if outputs.vtk:
+            vtk = VtkWriter(out, scene.name, model.rest, model.tets,
+                            compress=outputs.vtk_compress)
+        step, frame_index, flushed = 0, 0, time.perf_counter()
         while True:
             s0 = run.state
             frame = _frame(model, s0, step, dt, probe)
@@ -185,6 +209,14 @@ def _loop(scene, model, solver, dt, total, every, out, usd, result, on_frame, sh
                 psi = model.element_fields(s0.x)[0]
                 writer.add_frame(frame_index, frame.time, step, x[surface], v[surface],
                                  psi[owner])
+            if vtk is not None:
+                psi, det = model.element_fields(s0.x)
+                sigma = model.element_stress(s0.x)
+                vtk.add_frame(frame.time, s0.x.numpy(), s0.v.numpy(), psi, sigma,
+                              von_mises(sigma), det, owned=True)
+                if time.perf_counter() - flushed > FLUSH_SECONDS:
+                    vtk.save()
+                    flushed = time.perf_counter()
             try:
                 detector.check(frame, run)
                 if step >= total:
@@ -209,13 +241,13 @@ def _loop(scene, model, solver, dt, total, every, out, usd, result, on_frame, sh
     except OutputError as exc:
         result.output_error = exc
     finally:
-        for close in ((writer.close if writer is not None else None), series.close):
-            if close is not None:
-                try:
-                    close()
-                except OutputError as exc:
-                    result.output_error = result.output_error or exc
-    result.files = ("series.csv",) + ((f"{scene.name}.usd",) if usd else ())
+        for close in [w.close for w in (writer, vtk) if w is not None] + [series.close]:
+            try:
+                close()
+            except OutputError as exc:
+                result.output_error = result.output_error or exc
+    result.files = ("series.csv",) + ((f"{scene.name}.usd",) if outputs.usd else ()) + (
+        (f"{scene.name}.pvd", "vtk/") if outputs.vtk else ())
 
 
 def _frame(model, state, step: int, dt: float, probe: int) -> Frame:
