@@ -68,6 +68,7 @@ def test_cantilever_3d_runs_from_the_cli_to_series_and_usd(tmp_path, capsys):
     probe = int(np.argmin(np.sum((scene.mesh.vertices[surface] - [1.0, 0.0, 0.0]) ** 2,
                                  axis=1)))
     assert np.allclose(p_end[probe] - p0[probe], data[-1, 8:11], atol=1e-6)
+    assert (out / "energy.png").stat().st_size > 0 and "energy.png" in printed  # as in 2D
 
 
 @pytest.mark.parametrize("edits,words", [
@@ -237,7 +238,8 @@ def test_cantilever_3d_writes_a_paraview_series_that_matches_its_series(tmp_path
         out = runs[compress] = tmp_path / compress
         assert main(["run", "cantilever_3d", "--out", str(out), "--no-usd", "--vtk",
                      "--vtk-compress", compress, "--set", "time.duration=0.02",
-                     "--set", "time.output_every=20", "--quiet"]) == 0
+                     "--set", "time.output_every=20", "--quiet", "--no-plot"]) == 0
+        assert not (out / "energy.png").exists()
     with open(runs["none"] / "series.csv") as f:
         series = np.array(list(csv.reader(f))[1:], dtype=float)
     frames = read_pvd(runs["none"] / "cantilever_3d.pvd")

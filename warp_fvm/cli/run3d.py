@@ -33,7 +33,8 @@ def cmd_run3d(scene, args) -> int:
     device = select_device(args.device)
     progress = None if args.quiet else Progress()
     result = run_scene3d(scene, device, out, usd=not args.no_usd, vtk=args.vtk,
-                         vtk_compress=args.vtk_compress, overwrite=args.overwrite,
+                         vtk_compress=args.vtk_compress, plot=not args.no_plot,
+                         overwrite=args.overwrite,
                          on_frame=progress, should_stop=interrupts.requested)
     if progress is not None:
         progress.close()

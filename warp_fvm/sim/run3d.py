@@ -1,5 +1,6 @@
-"""Run a 3D scene (``io/scene3d.Scene3D``) into a run folder: ``series.csv``, ``<name>.usd`` and,
-with ``vtk``, the ParaView series ``vtk/frame_NNNN.vtu`` + ``<name>.pvd``.
+"""Run a 3D scene (``io/scene3d.Scene3D``) into a run folder: ``series.csv``, ``<name>.usd``,
+``energy.png`` (as in 2D, ``io/plots.py``) and, with ``vtk``, the ParaView series
+``vtk/frame_NNNN.vtu`` + ``<name>.pvd``.
 
 The smallest honest path through the 2D machinery: the ``TetModel`` (``core/model3d.py``) is
 stepped by the explicit solvers of ``solvers/explicit.py``, the steps between two frames
@@ -18,7 +19,7 @@ checked by the 2D failure detector (non-finite state, spurious energy growth; in
 judged here the same way as triangles there). Exit codes as in 2D: bad input 2, a failure 3,
 a write error 4, interrupted 130.
 
-Not supported in 3D yet: checkpoints and ``resume``, sweeps, energy.png,
+Not supported in 3D yet: checkpoints and ``resume``, sweeps,
 USD slabs and colours, the implicit, gather and resident solvers, ``until_static``, probes
 other than one nearest vertex, the round-off floor of the energy check.
 """
@@ -139,19 +140,20 @@ class _Run(Stepper):
 @dataclass(frozen=True)
 class Outputs3D:
     """usd: the boundary-surface stage; vtk: the ParaView series (``vtk_compress``: ``none`` or
-    ``zlib``)."""
+    ``zlib``); plot: energy.png (skipped with a warning without matplotlib)."""
 
     usd: bool = True
     vtk: bool = False
     vtk_compress: str = "none"
+    plot: bool = True
 
 
 def run_scene3d(scene, device, out_dir, *, usd: bool = True, vtk: bool = False,
-                vtk_compress: str = "none", overwrite: bool = False, on_frame=None,
-                should_stop=None) -> Result3D:
+                vtk_compress: str = "none", plot: bool = True, overwrite: bool = False,
+                on_frame=None, should_stop=None) -> Result3D:
     """Run ``scene`` into ``out_dir`` (module docstring); ``on_frame(step, total, time)`` after
     each frame; ``should_stop()`` ends the run between frames."""
-    outputs = Outputs3D(usd, vtk, vtk_compress)
+    outputs = Outputs3D(usd, vtk, vtk_compress, plot)
     out = Path(out_dir)
     model, solver, dt = build(scene, device)
     if not (math.isfinite(dt) and dt > 0):
@@ -248,6 +250,14 @@ def _loop(scene, model, solver, dt, total, every, out, outputs, result, on_frame
                 result.output_error = result.output_error or exc
     result.files = ("series.csv",) + ((f"{scene.name}.usd",) if outputs.usd else ()) + (
         (f"{scene.name}.pvd", "vtk/") if outputs.vtk else ())
+    if outputs.plot and result.output_error is None:
+        from ..io.plots import write_energy_plot
+
+        try:
+            if write_energy_plot(out, scene) is not None:
+                result.files += ("energy.png",)
+        except OutputError as exc:
+            result.output_error = exc
 
 
 def _frame(model, state, step: int, dt: float, probe: int) -> Frame:
