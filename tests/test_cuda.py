@@ -14,7 +14,7 @@ import warp as wp
 
 from conftest import RESIDENT_ROUND_OFF, SCENES
 from cuda_watchdog import launching
-from warp_fvm import Simulation, load_scene
+from warp_fvm import OutputOptions, Simulation, load_scene
 
 wp.init()  # is_cuda_available needs it, at collection
 pytestmark = [pytest.mark.skipif(not wp.is_cuda_available(), reason="needs a CUDA device"),
@@ -267,7 +267,7 @@ def _series(folder):
 
 
 def test_cuda_3d_paraview_series_holds_the_cpu_stress_of_its_positions(tmp_path):
-    """``run_scene3d(vtk=True)`` on the GPU: the last VTU's Cauchy stress is that of its own
+    """``run_scene3d`` with ``vtk`` on the GPU: the last VTU's Cauchy stress is that of its own
     positions (rest + displacement) evaluated by the CPU model, to float64 round-off."""
     import meshio
 
@@ -277,7 +277,7 @@ def test_cuda_3d_paraview_series_holds_the_cpu_stress_of_its_positions(tmp_path)
     scene = load_scene(SCENES / "cantilever_3d.toml", ['precision="float64"',
                                                        "time.duration=0.02"])
     launching(f"3D cantilever {scene.mesh.tet_count} tets with --vtk, float64, cuda:0")
-    result = run_scene3d(scene, "cuda:0", tmp_path, usd=False, vtk=True)
+    result = run_scene3d(scene, "cuda:0", tmp_path, outputs=OutputOptions(usd=False, vtk=True))
     assert result.failure is None and result.output_error is None
     last = meshio.read(tmp_path / read_pvd(tmp_path / "cantilever_3d.pvd")[-1][1])
     sigma = last.cell_data["stress"][0].reshape(-1, 3, 3)
@@ -296,8 +296,8 @@ def test_cuda_3d_cantilever_matches_cpu(tmp_path, precision, atol):
     scene = load_scene(SCENES / "cantilever_3d.toml",
                        [f'precision="{precision}"', "time.duration=0.2"])
     launching(f"3D cantilever {scene.mesh.tet_count} tets, explicit, {precision}, cuda:0")
-    a = run_scene3d(scene, "cpu", tmp_path / "cpu", usd=False)
-    b = run_scene3d(scene, "cuda:0", tmp_path / "gpu", usd=False)
+    a = run_scene3d(scene, "cpu", tmp_path / "cpu", outputs=OutputOptions(usd=False))
+    b = run_scene3d(scene, "cuda:0", tmp_path / "gpu", outputs=OutputOptions(usd=False))
     assert (a.steps, a.total_steps) == (b.steps, b.total_steps) and a.dt == b.dt
     assert a.failure is None and b.failure is None
     sa, sb = _series(tmp_path / "cpu"), _series(tmp_path / "gpu")

@@ -654,3 +654,12 @@ def test_von_mises_counts_every_shear_component():
     for k, (i, j) in enumerate(((0, 1), (1, 2), (2, 0))):
         sigma[k, i, j] = sigma[k, j, i] = 2.0
     assert von_mises(sigma) == pytest.approx(2.0 * np.sqrt(3.0), rel=1e-15)
+
+
+def test_element_diagnostics_refuse_positions_of_another_mesh():
+    """A position array of the wrong length would be read past its end by the kernels."""
+    model = ModelBuilder(box(1.0, 0.5, 0.5, cells=(2, 1, 1)), StVK(**MAT)).finalize("cpu")
+    for bad in (model.rest[:10], model.rest[:, :2], wp.zeros(5, dtype=wp.vec3, device="cpu")):
+        for method in (model.element_stress, model.element_fields):
+            with pytest.raises(ValueError, match="positions"):
+                method(bad)

@@ -1,11 +1,16 @@
 """3D scenes: parsing, ``warp-fvm run`` to series.csv and a USD stage, and the exit-2 lines."""
 
 import csv
+import os
+import signal
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
 
-from conftest import SCENES, one_error_line
+from conftest import ROOT, SCENES, one_error_line
 from warp_fvm import load_scene
 from warp_fvm.cli import main
 from warp_fvm.io.scene import parse_scene
@@ -263,3 +268,62 @@ def test_cantilever_3d_writes_a_paraview_series_that_matches_its_series(tmp_path
     for name in ("energy_density", "stress", "von_mises", "det_f"):
         np.testing.assert_array_equal(packed.cell_data[name][0], cell[name][0])
     np.testing.assert_array_equal(packed.point_data["displacement"], u)
+
+
+def test_ctrl_c_stops_a_3d_run_after_a_whole_frame_and_keeps_its_outputs(tmp_path):
+    """SIGINT in a long 3D run: exit 130 with the interruption line and the summary; the series,
+    the USD stage and the ParaView index hold the same frames (a frame is recorded whole before
+    the run stops), every indexed file is on disk, and energy.png is drawn."""
+    from pxr import Usd
+
+    from warp_fvm.io.vtk import read_pvd
+
+    out = tmp_path / "r"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "warp_fvm", "run", "cantilever_3d", "--out", str(out), "--vtk",
+         "--set", "time.duration=1000", "--set", "time.output_every=20"],
+        env=dict(os.environ, PYTHONPATH=str(ROOT), PYTHONUNBUFFERED="1"),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while proc.poll() is None and time.time() < deadline:
+        if len(list(out.glob("vtk/frame_*.vtu"))) > 6:
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None, proc.communicate()
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr
+    assert stderr.strip().splitlines()[-1].startswith("interrupted (SIGINT) at step"), stderr
+    assert "energy.png" in stdout and "vtk/" in stdout
+    with open(out / "series.csv") as f:
+        rows = len(f.read().strip().splitlines()) - 1
+    frames = read_pvd(out / "cantilever_3d.pvd")
+    assert len(frames) == rows > 6 and all((out / f).exists() for _, f in frames)
+    stage = Usd.Stage.Open(str(out / "cantilever_3d.usd"))
+    assert stage.GetEndTimeCode() - stage.GetStartTimeCode() + 1 == rows
+    assert (out / "energy.png").exists()
+
+
+@pytest.mark.parametrize("options, words", [(dict(vtk=True, vtk_compress="gzip"), "vtk_compress"),
+                                            (dict(usd_color="energy"), "usd_color is 2D-only"),
+                                            (dict(usd_thickness=0.1), "usd_thickness")])
+def test_output_options_a_3d_run_cannot_honour_are_refused_before_any_file(tmp_path, options,
+                                                                         words):
+    from warp_fvm import OutputOptions, run_scene3d
+
+    scene = load_scene(SCENES / "cantilever_3d.toml")
+    with pytest.raises(ValueError, match=words):
+        run_scene3d(scene, "cpu", tmp_path / "o", outputs=OutputOptions(**options))
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_paraview_folder_that_cannot_be_made_is_exit_4_and_not_named_written(tmp_path, capfd):
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "vtk").write_text("a file where the frames' folder goes")
+    code = main(["run", "cantilever_3d", "--out", str(out), "--vtk", "--no-usd", "--no-plot",
+                 "--set", "time.duration=0.01"])
+    captured = capfd.readouterr()
+    assert code == 4 and "error:" in captured.err
+    summary = next(line for line in captured.out.splitlines() if "wrote" in line)
+    assert ".pvd" not in summary and "vtk/" not in summary

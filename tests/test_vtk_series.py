@@ -70,3 +70,50 @@ def test_vtk_reads_the_frames(series, compress):
                                           ref.cell_data[name][0])
         assert grid.GetCellData().GetTensors().GetName() == "stress"
         assert grid.GetPointData().GetVectors().GetName() == "displacement"
+
+
+@pytest.mark.parametrize("background", [True, False])
+def test_after_a_write_error_the_index_lists_only_whole_files(tmp_path, monkeypatch, background):
+    """Frame 1's file cannot be written: the error reaches the caller, and the index lists the
+    frames before it, every one of them on disk, never a file that is missing."""
+    from warp_fvm.errors import OutputError
+    from warp_fvm.io import vtk
+
+    real = vtk.atomic_write
+
+    def failing(path, write, **kw):
+        if path.name == "frame_0001.vtu":
+            raise OutputError("disk full (test)", str(path))
+        return real(path, write, **kw)
+
+    monkeypatch.setattr(vtk, "atomic_write", failing)
+    rest = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+    writer = vtk.VtkWriter(tmp_path, "t", rest, [[0, 1, 2]], background=background)
+    zeros = np.zeros(1)
+    errors = 0
+    for k in range(4):
+        try:
+            writer.add_frame(0.1 * k, rest, rest, zeros, np.zeros((1, 3, 3)), zeros, zeros + 1)
+        except OutputError:
+            errors += 1
+    try:
+        writer.close()
+    except OutputError:
+        errors += 1
+    assert errors >= 1
+    listed = read_pvd(tmp_path / "t.pvd")
+    assert [f for _, f in listed] == ["vtk/frame_0000.vtu"]
+    assert all((tmp_path / f).exists() for _, f in listed)
+
+
+@pytest.mark.parametrize("rest, cells", [
+    (np.zeros((3, 2)), [[0, 1, 2, 0]]),     # tets of 2D points
+    (np.zeros((4, 3)), [[0, 1, 2]]),        # triangles of 3D points
+    (np.zeros((3, 2)), [[0, 1, 2, 0, 1]]),  # five corners
+    (np.zeros((3, 2)), [0, 1, 2])])         # not a table
+def test_cells_that_fit_no_vtk_cell_type_are_refused_before_any_file(tmp_path, rest, cells):
+    from warp_fvm.io.vtk import VtkWriter
+
+    with pytest.raises(ValueError, match="cells must be"):
+        VtkWriter(tmp_path / "o", "t", rest, cells)
+    assert not (tmp_path / "o").exists()

@@ -24,6 +24,7 @@ def cmd_run3d(scene, args) -> int:
     """Run a ``Scene3D`` from the CLI arguments of ``warp-fvm run``."""
     from ..io.layout import check_out_dir
     from ..sim.run3d import run_scene3d
+    from ..sim.runner import OutputOptions
 
     bad = two_d_only_flags(args)
     if bad:
@@ -32,9 +33,9 @@ def cmd_run3d(scene, args) -> int:
     out = check_out_dir(args.out if args.out is not None else Path("out") / scene.name)
     device = select_device(args.device)
     progress = None if args.quiet else Progress()
-    result = run_scene3d(scene, device, out, usd=not args.no_usd, vtk=args.vtk,
-                         vtk_compress=args.vtk_compress, plot=not args.no_plot,
-                         overwrite=args.overwrite,
+    outputs = OutputOptions(usd=not args.no_usd, vtk=args.vtk, vtk_compress=args.vtk_compress,
+                            plot=not args.no_plot)
+    result = run_scene3d(scene, device, out, outputs=outputs, overwrite=args.overwrite,
                          on_frame=progress, should_stop=interrupts.requested)
     if progress is not None:
         progress.close()

@@ -9,9 +9,10 @@ own):
       plane strain (F_zz = 1): σ_zz from the law's ``sigma_zz`` (``materials.py``);
       plane stress: σ_zz = 0 (by assumption; λ is the reduced λ*).
 
-von Mises stress of that 3D state (σ_xz = σ_yz = 0):
+von Mises stress of a 3D state (σ_yz = σ_zx = 0 for triangles):
 
-    σ_vm = √(½[(σ_xx − σ_yy)² + (σ_yy − σ_zz)² + (σ_zz − σ_xx)²] + 3 σ_xy²)   [Pa]
+    σ_vm = √(½[(σ_xx − σ_yy)² + (σ_yy − σ_zz)² + (σ_zz − σ_xx)²]
+             + 3 (σ_xy² + σ_yz² + σ_zx²))   [Pa]
 
 Nodal forces [N] at a frame are those that move the free vertices in the next step: the elastic
 forces of the force kernel, plus gravity M_i g and the tractions active at that time
@@ -110,8 +111,8 @@ def eval_fields(model, state_or_x) -> Fields:
 
 
 def von_mises(cauchy: np.ndarray) -> np.ndarray:
-    """von Mises stress [Pa] of Cauchy stresses [T, 3, 3]: the module docstring's formula plus
-    3 (σ_yz² + σ_zx²), which are zero in 2D (tets, ``io/vtk.py``, have them)."""
+    """von Mises stress [Pa] of Cauchy stresses [T, 3, 3] (the module docstring's formula; the
+    shears are the symmetric parts; tets' stresses: ``TetModel.element_stress``)."""
     sxx, syy, szz = cauchy[:, 0, 0], cauchy[:, 1, 1], cauchy[:, 2, 2]
     sxy, syz, szx = (0.5 * (cauchy[:, i, j] + cauchy[:, j, i]) for i, j in ((0, 1), (1, 2), (2, 0)))
     return np.sqrt(0.5 * ((sxx - syy) ** 2 + (syy - szz) ** 2 + (szz - sxx) ** 2)

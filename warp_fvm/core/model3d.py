@@ -124,11 +124,22 @@ class TetModel(ModelBase):
         wp.launch(self.k.elastic_forces, self.tet_count, inputs=[self.elements, x, f],
                   device=self.device)
 
+    def _positions(self, x) -> wp.array:
+        """Positions [vertex_count, 3] m (device array or numpy) as a device array; ValueError
+        for another shape (a kernel would read past its end)."""
+        if isinstance(x, wp.array):
+            if x.shape != (self.vertex_count,):
+                raise ValueError(f"positions of {x.shape[0]} vertices for {self.vertex_count}")
+            return x
+        x = np.asarray(x, dtype=self.precision.state_np)
+        if x.shape != (self.vertex_count, 3):
+            raise ValueError(f"positions must be [{self.vertex_count}, 3], not {list(x.shape)}")
+        return self._array(x, self.k.vec)
+
     def element_fields(self, x) -> tuple[np.ndarray, np.ndarray]:
         """(Ψ(F_e) [J/m³], det F_e), float64 [tet_count] each, at positions x (device array
         or numpy)."""
-        if not isinstance(x, wp.array):
-            x = self._array(np.asarray(x, dtype=self.precision.state_np), self.k.vec)
+        x = self._positions(x)
         psi = wp.zeros(self.tet_count, dtype=wp.float64, device=self.device)
         det = wp.zeros(self.tet_count, dtype=wp.float64, device=self.device)
         wp.launch(self.k.forces.element_fields, self.tet_count,
@@ -138,8 +149,7 @@ class TetModel(ModelBase):
     def element_stress(self, x) -> np.ndarray:
         """Cauchy stress σ_e = P F_eᵀ / det F_e [Pa] of each tet at positions x (device array or
         numpy), float64 [tet_count, 3, 3]."""
-        if not isinstance(x, wp.array):
-            x = self._array(np.asarray(x, dtype=self.precision.state_np), self.k.vec)
+        x = self._positions(x)
         sigma = wp.zeros(self.tet_count, dtype=wp.mat33d, device=self.device)
         wp.launch(self.k.forces.element_stress, self.tet_count,
                   inputs=[self.elements, x, sigma], device=self.device)

@@ -29,6 +29,7 @@ written, so it lists only whole files.
 
 from __future__ import annotations
 
+import itertools
 import queue
 import threading
 import xml.etree.ElementTree as ET
@@ -120,23 +121,28 @@ class VtkWriter:
     the files on a worker thread.
     """
 
-    def __init__(self, out_dir: str | Path, name: str, rest: np.ndarray, triangles: np.ndarray,
+    def __init__(self, out_dir: str | Path, name: str, rest: np.ndarray, cells: np.ndarray,
                  keep_until: float | None = None, compress: str = "none",
                  background: bool = True):
         if compress not in COMPRESSION:
             raise ValueError(f"compress must be one of {COMPRESSION}, not {compress!r}")
+        self.rest = np.asarray(rest, dtype=np.float64)
+        cells = np.asarray(cells, dtype="<i8")
+        if cells.ndim != 2 or cells.shape[1] not in VTK_CELL or self.rest.shape[1:] != (
+                cells.shape[1] - 1,):
+            raise ValueError(f"cells must be triangles [T, 3] of 2D points or tets [T, 4] of 3D "
+                             f"points, not {cells.shape} of {self.rest.shape}")
         self.out_dir, self.compress = Path(out_dir), compress
         self.path = self.out_dir / f"{name}.pvd"
         with output_errors(self.out_dir / FRAME_DIR):
             (self.out_dir / FRAME_DIR).mkdir(parents=True, exist_ok=True)
-        self.rest = np.asarray(rest, dtype=np.float64)
-        cells = np.asarray(triangles, dtype="<i8")
         self.n, (self.t, corners) = len(self.rest), cells.shape
         self._geometry = [_block(_lift(self.rest), compress), _block(cells.ravel(), compress),
                           _block(corners * np.arange(1, self.t + 1, dtype="<i8"), compress),
                           _block(np.full(self.t, VTK_CELL[corners], dtype="<u1"), compress)]
         self._header = None  # the XML before the appended data (fixed sizes: built once)
         self.entries: list[tuple[float, str]] = []  # (time [s], file relative to out_dir)
+        self._whole: set[str] = set()  # the entries' files written whole (or kept at resume)
         self._saved = -1
         self._unsynced: list[Path] = []  # files written since the last durable save
         if keep_until is not None and self.path.exists():
@@ -158,6 +164,7 @@ class VtkWriter:
         for time, file in listed:
             if time <= keep_until * (1 + 1e-12) and file == _frame_file(len(self.entries)):
                 self.entries.append((time, file))
+                self._whole.add(file)
         if not self.entries or abs(self.entries[-1][0] - keep_until) > 1e-12 * abs(keep_until):
             last = self.entries[-1][0] if self.entries else None
             raise SceneError(f"the index lists frames up to t = {last} s, not up to the "
@@ -214,15 +221,15 @@ class VtkWriter:
         data = [_lift(copy(positions) - self.rest), _lift(copy(velocities)), copy(energy_density),
                 copy(cauchy).reshape(-1, 9), copy(von_mises), copy(det_f)]
         file = _frame_file(len(self.entries))
-        target = self.out_dir / file
         if self._worker is None:
-            self._write(target, data)
+            self._write(file, data)
         else:
-            self._worker.submit(lambda: self._write(target, data))
+            self._worker.submit(lambda: self._write(file, data))
         self.entries.append((float(time), file))
-        return target
+        return self.out_dir / file
 
-    def _write(self, target: Path, data: list) -> None:
+    def _write(self, file: str, data: list) -> None:
+        target = self.out_dir / file
         blocks = [_block(a, self.compress) for a in data] + self._geometry
         header = self._header if self.compress == "none" else None
         if header is None:
@@ -238,24 +245,34 @@ class VtkWriter:
 
         atomic_write(target, write)
         self._unsynced.append(target)
+        self._whole.add(file)
 
     def save(self, durable: bool = False) -> None:
         """(Re)write the ``.pvd`` index of the frames written so far, atomically (only when
-        frames were added since the last save), after the queued files are written.
+        frames were added since the last save), after the queued files are written; it lists
+        the entries up to the first whose file a write error left unwritten (that error is
+        raised after the index is written).
         ``durable``: the frame files, the index and the folders flushed to the disk too."""
+        error = None
         if self._worker is not None:
-            self._worker.wait()
-        if self._saved != len(self.entries):
+            try:
+                self._worker.wait()
+            except Exception as exc:  # noqa: BLE001 (raised below, once the index lists the rest)
+                error = exc
+        whole = list(itertools.takewhile(lambda e: e[1] in self._whole, self.entries))
+        if self._saved != len(whole):
             root = ET.Element("VTKFile", type="Collection", version="0.1",
                               byte_order="LittleEndian")
             collection = ET.SubElement(root, "Collection")
-            for time, file in self.entries:
+            for time, file in whole:
                 ET.SubElement(collection, "DataSet", timestep=repr(time), group="", part="0",
                               file=file)
             ET.indent(root)
             atomic_write(self.path, lambda f: ET.ElementTree(root).write(
                 f, encoding="utf-8", xml_declaration=True), durable=durable)
-            self._saved = len(self.entries)
+            self._saved = len(whole)
+        if error is not None:
+            raise error
         if durable:
             for path in self._unsynced:
                 fsync_path(path)

@@ -14,7 +14,7 @@ after them; ``elastic`` is Σ V_e Ψ_e [J]), the boundary surface to the USD sta
 ``elasticEnergyDensity`` there being Ψ [J/m³] of the tet under each face), the whole tet mesh
 to the ParaView series (``io/vtk.VtkWriter``: displacement and velocity per vertex; Ψ [J/m³], the
 Cauchy stress σ = P Fᵀ / det F, von Mises and det F per tet; its index rewritten every
-``FLUSH_SECONDS`` and at the end), and the frame is
+``flush_seconds`` and at the end), and the frame is
 checked by the 2D failure detector (non-finite state, spurious energy growth; inverted tets are
 judged here the same way as triangles there). Exit codes as in 2D: bad input 2, a failure 3,
 a write error 4, interrupted 130.
@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 import warp as wp
 
+from .. import interrupts
 from ..core.builder import ModelBuilder
 from ..core.diagnostics import Frame
 from ..core.fields import von_mises
@@ -44,7 +45,6 @@ from ..solvers import SOLVERS
 from .checks import FailureDetector
 from .simulation import Stepper
 
-FLUSH_SECONDS = 5.0  # [s] of wall time between rewrites of the ParaView index, as in 2D
 
 
 def build(scene, device):
@@ -137,23 +137,32 @@ class _Run(Stepper):
         return self.model.element_fields(self.state.x)[1]
 
 
-@dataclass(frozen=True)
-class Outputs3D:
-    """usd: the boundary-surface stage; vtk: the ParaView series (``vtk_compress``: ``none`` or
-    ``zlib``); plot: energy.png (skipped with a warning without matplotlib)."""
-
-    usd: bool = True
-    vtk: bool = False
-    vtk_compress: str = "none"
-    plot: bool = True
+# What of ``OutputOptions`` (sim/runner.py) a 3D run honours; the others are 2D-only.
+TWO_D_ONLY_OUTPUTS = {"usd_thickness": 0.0, "usd_color": None, "usd_chunk_frames": None}
 
 
-def run_scene3d(scene, device, out_dir, *, usd: bool = True, vtk: bool = False,
-                vtk_compress: str = "none", plot: bool = True, overwrite: bool = False,
+def check_outputs(outputs) -> None:
+    """ValueError for an ``OutputOptions`` a 3D run cannot honour (before any file is touched)."""
+    from ..io.vtk import COMPRESSION
+
+    for name, default in TWO_D_ONLY_OUTPUTS.items():
+        if getattr(outputs, name) != default:
+            raise ValueError(f"OutputOptions.{name} is 2D-only; a tet scene runs without it")
+    if outputs.vtk_compress not in COMPRESSION:
+        raise ValueError(f"vtk_compress must be one of {COMPRESSION}, not "
+                         f"{outputs.vtk_compress!r}")
+
+
+def run_scene3d(scene, device, out_dir, *, outputs=None, overwrite: bool = False,
                 on_frame=None, should_stop=None) -> Result3D:
-    """Run ``scene`` into ``out_dir`` (module docstring); ``on_frame(step, total, time)`` after
-    each frame; ``should_stop()`` ends the run between frames."""
-    outputs = Outputs3D(usd, vtk, vtk_compress, plot)
+    """Run ``scene`` into ``out_dir`` (module docstring) with ``outputs`` (an ``OutputOptions``:
+    usd, vtk, vtk_compress, plot, flush_seconds; default: the USD stage and energy.png);
+    ``on_frame(step, total, time)`` after each frame; ``should_stop()`` ends the run between
+    frames."""
+    from .runner import OutputOptions
+
+    outputs = OutputOptions() if outputs is None else outputs
+    check_outputs(outputs)
     out = Path(out_dir)
     model, solver, dt = build(scene, device)
     if not (math.isfinite(dt) and dt > 0):
@@ -174,16 +183,18 @@ def run_scene3d(scene, device, out_dir, *, usd: bool = True, vtk: bool = False,
             raise SceneError(f"holds another run's files ({held[0].name}, ...): use --overwrite "
                              f"to replace them", str(out))
         layout.remove_run(out, [scene.name])
-        _loop(scene, model, solver, dt, total, every, out, outputs, result, on_frame,
-              should_stop)
+        _loop(scene, _Run(scene.name, model, solver, dt), (total, every), out, outputs, result,
+              on_frame, should_stop)
     return result
 
 
-def _loop(scene, model, solver, dt, total, every, out, outputs, result, on_frame, should_stop):
+def _loop(scene, run, steps, out, outputs, result, on_frame, should_stop):
+    """Step ``run`` to ``steps`` = (total, every), recording each frame (a signal is held until
+    the frame is whole, as in ``sim/loop.py``), then close the writers and draw energy.png."""
     from ..io.series import SeriesWriter
     from ..io.vtk import VtkWriter
 
-    run = _Run(scene.name, model, solver, dt)
+    model, dt, (total, every) = run.model, run.dt, steps
     probe = int(np.argmin(np.sum((model.rest - np.asarray(scene.probe)) ** 2, axis=1)))
     faces, owner = boundary_faces_and_owners(model.tets)
     surface, local = np.unique(faces, return_inverse=True)
@@ -191,65 +202,74 @@ def _loop(scene, model, solver, dt, total, every, out, outputs, result, on_frame
     detector = _Detector(scene.energy_growth, model.law.survives_inversion)
     series = SeriesWriter(out / "series.csv", extra=("probe_uz",))
     writer = vtk = None
-    try:
-        if outputs.usd:
-            from ..io.usd import UsdWriter
 
-            writer = UsdWriter(out / f"{scene.name}.usd", scene.name, local,
-                               1.0 / (dt * every))
-        if outputs.vtk:
-            vtk = VtkWriter(out, scene.name, model.rest, model.tets,
-                            compress=outputs.vtk_compress)
-        step, frame_index, flushed = 0, 0, time.perf_counter()
-        while True:
-            s0 = run.state
-            frame = _frame(model, s0, step, dt, probe)
-            result.frame, result.steps = frame, step
-            series.write(frame)
-            if writer is not None:
-                x, v = s0.x.numpy(), s0.v.numpy()
-                psi = model.element_fields(s0.x)[0]
-                writer.add_frame(frame_index, frame.time, step, x[surface], v[surface],
-                                 psi[owner])
-            if vtk is not None:
-                psi, det = model.element_fields(s0.x)
-                sigma = model.element_stress(s0.x)
-                vtk.add_frame(frame.time, s0.x.numpy(), s0.v.numpy(), psi, sigma,
-                              von_mises(sigma), det, owned=True)
-                if time.perf_counter() - flushed > FLUSH_SECONDS:
-                    vtk.save()
-                    flushed = time.perf_counter()
-            try:
-                detector.check(frame, run)
+    def record(step: int, frame_index: int) -> Frame:
+        s0 = run.state
+        frame = _frame(model, s0, step, dt, probe)
+        result.frame, result.steps = frame, step
+        series.write(frame)
+        if writer is None and vtk is None:
+            return frame
+        x, v = s0.x.numpy(), s0.v.numpy()
+        psi, det = model.element_fields(s0.x)
+        if writer is not None:
+            writer.add_frame(frame_index, frame.time, step, x[surface], v[surface], psi[owner])
+        if vtk is not None:
+            sigma = model.element_stress(s0.x)
+            vtk.add_frame(frame.time, x, v, psi, sigma, von_mises(sigma), det, owned=True)
+            if time.perf_counter() - flushed[0] > outputs.flush_seconds:
+                vtk.save()
+                flushed[0] = time.perf_counter()
+        return frame
+
+    flushed = [time.perf_counter()]
+    try:
+        with interrupts.running():
+            if outputs.usd:
+                from ..io.usd import UsdWriter
+
+                writer = UsdWriter(out / f"{scene.name}.usd", scene.name, local,
+                                   1.0 / (dt * every))
+            if outputs.vtk:
+                vtk = VtkWriter(out, scene.name, model.rest, model.tets,
+                                compress=outputs.vtk_compress)
+            step, frame_index = 0, 0
+            while True:
+                with interrupts.critical():
+                    frame = record(step, frame_index)
+                try:
+                    detector.check(frame, run)
+                    if step >= total:
+                        detector.finish(frame, run)
+                except SimulationFailure as exc:
+                    result.failure = exc
+                    break
+                if on_frame is not None:
+                    on_frame(step, total, frame.time)
                 if step >= total:
-                    detector.finish(frame, run)
-            except SimulationFailure as exc:
-                result.failure = exc
-                break
-            if on_frame is not None:
-                on_frame(step, total, frame.time)
-            if step >= total:
-                break
-            if should_stop is not None and should_stop():
-                result.interrupted = True
-                break
-            n = min(every, total - step)
-            t0 = time.perf_counter()
-            run.step(n)
-            wp.synchronize_device(model.device)
-            result.step_seconds += time.perf_counter() - t0
-            step += n
-            frame_index += 1
+                    break
+                if should_stop is not None and should_stop():
+                    raise KeyboardInterrupt
+                n = min(every, total - step)
+                t0 = time.perf_counter()
+                run.step(n)
+                wp.synchronize_device(model.device)
+                result.step_seconds += time.perf_counter() - t0
+                step += n
+                frame_index += 1
+    except KeyboardInterrupt:
+        result.interrupted = True
     except OutputError as exc:
         result.output_error = exc
     finally:
+        interrupts.closing()
         for close in [w.close for w in (writer, vtk) if w is not None] + [series.close]:
             try:
                 close()
             except OutputError as exc:
                 result.output_error = result.output_error or exc
-    result.files = ("series.csv",) + ((f"{scene.name}.usd",) if outputs.usd else ()) + (
-        (f"{scene.name}.pvd", "vtk/") if outputs.vtk else ())
+    result.files = ("series.csv",) + ((f"{scene.name}.usd",) if writer is not None else ()) + (
+        (vtk.path.name, "vtk/") if vtk is not None else ())
     if outputs.plot and result.output_error is None:
         from ..io.plots import write_energy_plot
 
