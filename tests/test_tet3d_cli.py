@@ -327,3 +327,20 @@ def test_a_paraview_folder_that_cannot_be_made_is_exit_4_and_not_named_written(t
     assert code == 4 and "error:" in captured.err
     summary = next(line for line in captured.out.splitlines() if "wrote" in line)
     assert ".pvd" not in summary and "vtk/" not in summary
+
+
+@pytest.mark.parametrize("point", [[1.5, 0.1, 0.1], [0.5, 0.3, 0.1], [0.5, 0.1, -0.01]])
+def test_a_probe_outside_the_body_is_exit_2_naming_it(tmp_path, capfd, point):
+    """The bar is [0, 1] × [0, 0.2]²: a probe beyond its end or beside it is refused with the
+    key and the point (as in 2D), not silently moved to the nearest vertex."""
+    path = tmp_path / "bar.toml"
+    path.write_text(_toml(_scene(probe={"point": point})))
+    assert main(["run", str(path), "--out", str(tmp_path / "o")]) == 2
+    line = one_error_line(capfd)
+    assert "probe.point" in line and "outside the body" in line and str(path) in line
+    assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())
+
+
+def test_probes_on_the_boundary_and_inside_are_accepted():
+    for point in ([1.0, 0.1, 0.1], [1.0, 0.0, 0.0], [0.37, 0.02, 0.15], [0.0, 0.2, 0.2]):
+        assert parse_scene(_scene(probe={"point": point})).probe == tuple(point)

@@ -73,6 +73,15 @@ def tet_volumes(vertices: np.ndarray, tets: np.ndarray) -> np.ndarray:
     return np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0
 
 
+def contains(vertices: np.ndarray, tets: np.ndarray, point, tolerance: float = 1e-9) -> bool:
+    """Whether ``point`` [m] lies in a tet: its barycentric coordinates λ (X₀ + [X₁ − X₀ | X₂ −
+    X₀ | X₃ − X₀] λ₁₂₃ = point, λ₀ = 1 − Σ λ₁₂₃) all ≥ −``tolerance`` in one of them."""
+    x0 = vertices[tets[:, 0]]
+    edges = np.stack([vertices[tets[:, q]] - x0 for q in (1, 2, 3)], axis=2)  # [T, 3, 3]
+    lam = np.linalg.solve(edges, (np.asarray(point, dtype=np.float64) - x0)[..., None])[..., 0]
+    return bool(np.any((lam >= -tolerance).all(axis=1) & (lam.sum(axis=1) <= 1 + tolerance)))
+
+
 def boundary_faces(tets: np.ndarray) -> np.ndarray:
     """Faces used by exactly one tet, oriented outward as in that tet, shape [k, 3]; ValueError
     where a face is shared by more than two tets (not a manifold solid)."""

@@ -16,7 +16,7 @@ the 2D one with 3-vectors:
     [gravity]     acceleration = [gx, gy, gz];  [damping] mass = c
     [[fixed]]     side;  [[traction]] side, value = [tx, ty, tz] (Pa), start, stop
     [initial]     stretch = [sx, sy, sz], velocity = [vx, vy, vz], origin = [x, y, z]
-    [probe]       point = [x, y, z] (the displacement of the vertex nearest it)
+    [probe]       point = [x, y, z] inside the body (the displacement of the vertex nearest it)
 
 2D-only keys (``TWO_D_ONLY``: the rectangle keys, ``[scheme]``,
 ``until_static``, implicit-solver settings, several ``[[probe]]``) are refused with a line
@@ -213,6 +213,11 @@ def parse_scene3d(data: dict, source: str = "<scene>", default_name: str = "scen
     if p is not None:
         probe = tuple(p.numbers("point", 3))
         p.finish()
+        if not tetmesh.contains(mesh.vertices, mesh.tets, probe):
+            near = mesh.vertices[np.argmin(np.sum((mesh.vertices - probe) ** 2, axis=1))]
+            raise p.error("point", f"is outside the body: in none of its tets (its nearest "
+                                   f"vertex is [{near[0]:.6g}, {near[1]:.6g}, {near[2]:.6g}])",
+                          list(probe))
     else:
         lo, hi = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
         probe = (float(hi[0]), float(0.5 * (lo[1] + hi[1])), float(0.5 * (lo[2] + hi[2])))
