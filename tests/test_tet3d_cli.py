@@ -344,3 +344,37 @@ def test_a_probe_outside_the_body_is_exit_2_naming_it(tmp_path, capfd, point):
 def test_probes_on_the_boundary_and_inside_are_accepted():
     for point in ([1.0, 0.1, 0.1], [1.0, 0.0, 0.0], [0.37, 0.02, 0.15], [0.0, 0.2, 0.2]):
         assert parse_scene(_scene(probe={"point": point})).probe == tuple(point)
+
+
+def test_several_probes_write_their_columns_from_their_nearest_vertices(tmp_path):
+    """[[probe]] tables in 3D: the first writes probe_ux/uy/uz, a named one probe_<name>_u*;
+    at the last frame each is the displacement of its nearest vertex in the ParaView series."""
+    import meshio
+
+    from warp_fvm.io.vtk import read_pvd
+
+    probes = [{"point": [1.0, 0.1, 0.1]}, {"point": [0.5, 0.2, 0.0], "name": "mid"}]
+    path = tmp_path / "bar.toml"
+    path.write_text(_toml(_scene(probe=probes)))
+    out = tmp_path / "o"
+    assert main(["run", str(path), "--out", str(out), "--vtk", "--no-usd", "--no-plot",
+                 "--quiet"]) == 0
+    with open(out / "series.csv") as f:
+        rows = list(csv.reader(f))
+    assert ",".join(rows[0]) == HEADER + ",probe_mid_ux,probe_mid_uy,probe_mid_uz"
+    last = np.array(rows[-1], dtype=float)
+    vtu = meshio.read(out / read_pvd(out / "bar.pvd")[-1][1])
+    for p, columns in zip(probes, (slice(8, 11), slice(11, 14))):
+        v = np.argmin(np.sum((vtu.points - p["point"]) ** 2, axis=1))
+        assert last[columns] == pytest.approx(vtu.point_data["displacement"][v], rel=1e-12)
+    assert abs(last[12]) > 0  # the mid probe moves too
+
+
+@pytest.mark.parametrize("second, words", [({"point": [0.5, 0.1, 0.1], "name": "a b"}, "name"),
+                                           ({"point": [0.5, 0.5, 0.1]}, "outside the body")])
+def test_a_bad_second_probe_is_exit_2(tmp_path, capfd, second, words):
+    path = tmp_path / "bar.toml"
+    path.write_text(_toml(_scene(probe=[{"point": [1.0, 0.1, 0.1]}, second])))
+    assert main(["run", str(path), "--out", str(tmp_path / "o")]) == 2
+    line = one_error_line(capfd)
+    assert words in line and "probe" in line and str(path) in line

@@ -235,6 +235,14 @@ def _read_time(t: Table) -> Time:
                 t.number("static_tolerance", 1e-5, gt=0, lt=1), usd_fps)
 
 
+def check_probe_name(table: Table, name: str, names: set) -> None:
+    """SceneError unless ``name`` (of a second or later probe) is letters, digits or '_' and not
+    in ``names`` (the names so far, which it joins)."""
+    if not re.fullmatch(r"[A-Za-z0-9_]+", name) or name in names:
+        raise table.error("name", "must be letters, digits or '_', unique among the probes", name)
+    names.add(name)
+
+
 def _probes(root: Table, mesh: meshlib.TriMesh) -> list[tuple[str, tuple[float, float]]]:
     """``[probe]`` or ``[[probe]]``: (column prefix, point) of each; the first is ``probe``,
     the others ``probe_<name>`` (name default: the index). A point outside the body is an
@@ -255,10 +263,7 @@ def _probes(root: Table, mesh: meshlib.TriMesh) -> list[tuple[str, tuple[float, 
         name = p.string("name", str(i)) if i else None
         p.finish()
         if name is not None:
-            if not re.fullmatch(r"[A-Za-z0-9_]+", name) or name in names:
-                raise p.error("name", "must be letters, digits or '_', unique among the probes",
-                              name)
-            names.add(name)
+            check_probe_name(p, name, names)
         try:
             probe_at(mesh, point, outside="error")
         except ValueError as exc:

@@ -16,10 +16,11 @@ the 2D one with 3-vectors:
     [gravity]     acceleration = [gx, gy, gz];  [damping] mass = c
     [[fixed]]     side;  [[traction]] side, value = [tx, ty, tz] (Pa), start, stop
     [initial]     stretch = [sx, sy, sz], velocity = [vx, vy, vz], origin = [x, y, z]
-    [probe]       point = [x, y, z] inside the body (the displacement of the vertex nearest it)
+    [probe]       point = [x, y, z] inside the body (the displacement of the vertex nearest it);
+                  several as [[probe]] with ``name``: columns probe_<name>_ux, _uy, _uz
 
 2D-only keys (``TWO_D_ONLY``: the rectangle keys, ``[scheme]``,
-``until_static``, implicit-solver settings, several ``[[probe]]``) are refused with a line
+``until_static``, implicit-solver settings) are refused with a line
 saying so, like every unknown key (exit 2).
 """
 
@@ -87,6 +88,7 @@ class Scene3D:
     probe: tuple[float, float, float]
     dt_auto: bool = False
     raw: dict = field(repr=False, compare=False, default_factory=dict)
+    more_probes: tuple[tuple[str, tuple[float, float, float]], ...] = ()  # (name, point) [m]
     dim = 3
 
 
@@ -207,24 +209,38 @@ def parse_scene3d(data: dict, source: str = "<scene>", default_name: str = "scen
     velocity = tuple(init.numbers("velocity", 3, [0.0, 0.0, 0.0]))
     origin = tuple(init.numbers("origin", 3, list(origin)))
     init.finish()
-    if isinstance(root.data.get("probe"), list):
-        raise SceneError("several [[probe]] are 2D only; give one [probe]", source, "probe")
-    p = root.table("probe")
-    if p is not None:
-        probe = tuple(p.numbers("point", 3))
-        p.finish()
-        if not tetmesh.contains(mesh.vertices, mesh.tets, probe):
-            near = mesh.vertices[np.argmin(np.sum((mesh.vertices - probe) ** 2, axis=1))]
-            raise p.error("point", f"is outside the body: in none of its tets (its nearest "
-                                   f"vertex is [{near[0]:.6g}, {near[1]:.6g}, {near[2]:.6g}])",
-                          list(probe))
-    else:
-        lo, hi = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
-        probe = (float(hi[0]), float(0.5 * (lo[1] + hi[1])), float(0.5 * (lo[2] + hi[2])))
+    probes = _probes(root, mesh)
     root.finish()
     return Scene3D(name, source, precision, mesh, origin, material, time, method, safety,
                    energy_growth, gravity, damping, fixed, tractions, stretch,
-                   velocity, probe, dt_auto, raw)
+                   velocity, probes[0][1], dt_auto, raw, tuple(probes[1:]))
+
+
+def _probes(root, mesh) -> list[tuple[str, tuple[float, float, float]]]:
+    """``[probe]`` or ``[[probe]]``: (name, point) of each, points inside the body, names of the
+    second and later unique (``scene.PROBE_NAME``; default: the index); without any, the
+    middle of the mesh's far x end."""
+    from .scene import check_probe_name
+
+    single = isinstance(root.data.get("probe"), dict)
+    tables = [root.table("probe")] if single else root.tables("probe")
+    if not tables:
+        lo, hi = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
+        return [("", (float(hi[0]), float(0.5 * (lo[1] + hi[1])), float(0.5 * (lo[2] + hi[2]))))]
+    out, names = [], set()
+    for i, p in enumerate(tables):
+        point = tuple(p.numbers("point", 3))
+        name = p.string("name", str(i)) if i else ""
+        p.finish()
+        if i:
+            check_probe_name(p, name, names)
+        if not tetmesh.contains(mesh.vertices, mesh.tets, point):
+            near = mesh.vertices[np.argmin(np.sum((mesh.vertices - point) ** 2, axis=1))]
+            raise p.error("point", f"is outside the body: in none of its tets (its nearest "
+                                   f"vertex is [{near[0]:.6g}, {near[1]:.6g}, {near[2]:.6g}])",
+                          list(point))
+        out.append((name, point))
+    return out
 
 
 def _read_time(t: Table) -> Time3D:

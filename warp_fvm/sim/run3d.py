@@ -8,7 +8,7 @@ replayed from captured graphs by the 2D mechanism (``sim/simulation.GraphSteppin
 ``Stepper``: graphs of at most ``CAPTURE_CHUNK`` steps, Warp's CPU graphs on the CPU; the
 first frame of each length captures, which the step time includes); at each output
 frame (every ``output_every`` steps, and the last step) the energies and the probe
-displacement go to ``series.csv`` (``io/series.SeriesWriter``: the 2D columns with probe_uz
+displacements go to ``series.csv`` (``io/series.SeriesWriter``: the 2D columns with probe_uz
 after them; ``elastic`` is Σ V_e Ψ_e [J]), the boundary surface to the USD stage
 (``io/usd.UsdWriter``: a time-sampled ``UsdGeom.Mesh`` of the boundary faces, outward wound,
 ``elasticEnergyDensity`` there being Ψ [J/m³] of the tet under each face), the whole tet mesh
@@ -21,7 +21,7 @@ a write error 4, interrupted 130.
 
 Not supported in 3D yet: checkpoints and ``resume``, sweeps,
 USD slabs and colours, the implicit, gather and resident solvers, ``until_static``, probes
-other than one nearest vertex, the round-off floor of the energy check.
+other than nearest vertices, the round-off floor of the energy check.
 """
 
 from __future__ import annotations
@@ -195,17 +195,19 @@ def _loop(scene, run, steps, out, outputs, result, on_frame, should_stop):
     from ..io.vtk import VtkWriter
 
     model, dt, (total, every) = run.model, run.dt, steps
-    probe = int(np.argmin(np.sum((model.rest - np.asarray(scene.probe)) ** 2, axis=1)))
+    points = [scene.probe] + [point for _, point in scene.more_probes]
+    probes = [int(np.argmin(np.sum((model.rest - np.asarray(p)) ** 2, axis=1))) for p in points]
     faces, owner = boundary_faces_and_owners(model.tets)
     surface, local = np.unique(faces, return_inverse=True)
     local = local.reshape(faces.shape)
     detector = _Detector(scene.energy_growth, model.law.survives_inversion)
-    series = SeriesWriter(out / "series.csv", extra=("probe_uz",))
+    series = SeriesWriter(out / "series.csv", extra=("probe_uz",) + tuple(
+        f"probe_{name}_u{c}" for name, _ in scene.more_probes for c in "xyz"))
     writer = vtk = None
 
     def record(step: int, frame_index: int) -> Frame:
         s0 = run.state
-        frame = _frame(model, s0, step, dt, probe)
+        frame = _frame(model, s0, step, dt, probes)
         result.frame, result.steps = frame, step
         series.write(frame)
         if writer is None and vtk is None:
@@ -280,9 +282,11 @@ def _loop(scene, run, steps, out, outputs, result, on_frame, should_stop):
             result.output_error = exc
 
 
-def _frame(model, state, step: int, dt: float, probe: int) -> Frame:
-    """The diagnostics of a state as a 2D ``Frame`` (probe_uz in ``probes``)."""
+def _frame(model, state, step: int, dt: float, probes: list[int]) -> Frame:
+    """The diagnostics of a state as a 2D ``Frame``: the first probe vertex's u_x, u_y, then in
+    ``probes`` its u_z and u_x, u_y, u_z of each other probe vertex [m]."""
     e = model.energies(state)
-    u = state.x.numpy()[probe] - model.rest[probe]
+    u = (state.x.numpy()[probes] - model.rest[probes]).astype(float)
     return Frame(step, step * dt, e["kinetic"], e["elastic"], e["gravity"], e["work"],
-                 e["total"], e["min_det_f"], float(u[0]), float(u[1]), (float(u[2]),))
+                 e["total"], e["min_det_f"], float(u[0, 0]), float(u[0, 1]),
+                 tuple(u.ravel()[2:].tolist()))
