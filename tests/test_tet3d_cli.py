@@ -96,7 +96,7 @@ def test_2d_only_and_bad_options_exit_2(tmp_path, capfd, edits, words):
     assert not (tmp_path / "o" / "series.csv").exists()
 
 
-@pytest.mark.parametrize("flag", [["--usd-color", "energy"], ["--usd-thickness", "0.1"],
+@pytest.mark.parametrize("flag", [["--deterministic"], ["--usd-thickness", "0.1"],
                                   ["--checkpoint-every", "2"], ["--assembly", "gather"]])
 def test_2d_only_flags_exit_2(tmp_path, capfd, flag):
     assert main(["run", "cantilever_3d", "--out", str(tmp_path / "o"), *flag]) == 2
@@ -305,7 +305,7 @@ def test_ctrl_c_stops_a_3d_run_after_a_whole_frame_and_keeps_its_outputs(tmp_pat
 
 
 @pytest.mark.parametrize("options, words", [(dict(vtk=True, vtk_compress="gzip"), "vtk_compress"),
-                                            (dict(usd_color="energy"), "usd_color is 2D-only"),
+                                            (dict(usd_color="stress"), "usd_color must be"),
                                             (dict(usd_thickness=0.1), "usd_thickness")])
 def test_output_options_a_3d_run_cannot_honour_are_refused_before_any_file(tmp_path, options,
                                                                          words):
@@ -378,3 +378,30 @@ def test_a_bad_second_probe_is_exit_2(tmp_path, capfd, second, words):
     assert main(["run", str(path), "--out", str(tmp_path / "o")]) == 2
     line = one_error_line(capfd)
     assert words in line and "probe" in line and str(path) in line
+
+
+@pytest.mark.parametrize("field", ["von_mises", "det_f", "energy"])
+def test_usd_color_paints_the_surface_with_the_field_of_the_tet_under_each_face(tmp_path, field):
+    """``--usd-color FIELD`` on a 3D run: the stage's per-face field primvar holds, at the last
+    frame, the values of the tets under the boundary faces (those of the ParaView series), and a
+    displayColor for each face."""
+    import meshio
+    from pxr import Usd, UsdGeom
+
+    from warp_fvm.io.usd_layout import COLOR_PRIMVARS
+    from warp_fvm.io.vtk import read_pvd
+
+    out = tmp_path / "o"
+    assert main(["run", "cantilever_3d", "--out", str(out), "--vtk", "--usd-color", field,
+                 "--no-plot", "--quiet", "--set", "time.duration=0.02"]) == 0
+    stage = Usd.Stage.Open(str(out / "cantilever_3d.usd"))
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/World/cantilever_3d"))
+    end = stage.GetEndTimeCode()
+    faces = len(mesh.GetFaceVertexCountsAttr().Get())
+    api = UsdGeom.PrimvarsAPI(mesh)
+    assert len(api.GetPrimvar("displayColor").Get(end)) == faces
+    painted = np.asarray(api.GetPrimvar(COLOR_PRIMVARS[field]).Get(end), dtype=np.float32)
+    vtu = meshio.read(out / read_pvd(out / "cantilever_3d.pvd")[-1][1])
+    name = {"energy": "energy_density"}.get(field, field)
+    tets = np.asarray(vtu.cell_data[name][0], dtype=np.float32)
+    assert len(painted) == faces and np.isin(painted, tets).all() and np.ptp(painted) > 0

@@ -13,7 +13,6 @@ from .console import Progress, report, select_device
 def two_d_only_flags(args) -> list[str]:
     """The 2D-only command-line options that ``args`` sets."""
     flags = [("--usd-thickness", args.usd_thickness != 0.0),
-             ("--usd-color", args.usd_color != "none"),
              ("--checkpoint-every", args.checkpoint_every is not None),
              ("--assembly", args.assembly != "atomic"), ("--stepping", args.stepping == "resident"),
              ("--deterministic", args.deterministic)]
@@ -34,7 +33,8 @@ def cmd_run3d(scene, args) -> int:
     device = select_device(args.device)
     progress = None if args.quiet else Progress()
     outputs = OutputOptions(usd=not args.no_usd, vtk=args.vtk, vtk_compress=args.vtk_compress,
-                            plot=not args.no_plot)
+                            plot=not args.no_plot,
+                            usd_color=None if args.usd_color == "none" else args.usd_color)
     result = run_scene3d(scene, device, out, outputs=outputs, overwrite=args.overwrite,
                          on_frame=progress, should_stop=interrupts.requested)
     if progress is not None:

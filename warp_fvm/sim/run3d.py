@@ -20,7 +20,7 @@ judged here the same way as triangles there). Exit codes as in 2D: bad input 2, 
 a write error 4, interrupted 130.
 
 Not supported in 3D yet: checkpoints and ``resume``, sweeps,
-USD slabs and colours, the implicit, gather and resident solvers, ``until_static``, probes
+USD slabs, the implicit, gather and resident solvers, ``until_static``, probes
 other than nearest vertices, the round-off floor of the energy check.
 """
 
@@ -37,7 +37,7 @@ import warp as wp
 from .. import interrupts
 from ..core.builder import ModelBuilder
 from ..core.diagnostics import Frame
-from ..core.fields import von_mises
+from ..core.fields import FIELDS, von_mises
 from ..core.tetmesh import boundary_faces_and_owners
 from ..errors import OutputError, SceneError, SimulationFailure
 from ..io import layout
@@ -138,7 +138,7 @@ class _Run(Stepper):
 
 
 # What of ``OutputOptions`` (sim/runner.py) a 3D run honours; the others are 2D-only.
-TWO_D_ONLY_OUTPUTS = {"usd_thickness": 0.0, "usd_color": None, "usd_chunk_frames": None}
+TWO_D_ONLY_OUTPUTS = {"usd_thickness": 0.0, "usd_chunk_frames": None}
 
 
 def check_outputs(outputs) -> None:
@@ -148,6 +148,9 @@ def check_outputs(outputs) -> None:
     for name, default in TWO_D_ONLY_OUTPUTS.items():
         if getattr(outputs, name) != default:
             raise ValueError(f"OutputOptions.{name} is 2D-only; a tet scene runs without it")
+    if outputs.usd_color not in (None, *FIELDS):
+        raise ValueError(f"usd_color must be None or one of {tuple(FIELDS)}, not "
+                         f"{outputs.usd_color!r}")
     if outputs.vtk_compress not in COMPRESSION:
         raise ValueError(f"vtk_compress must be one of {COMPRESSION}, not "
                          f"{outputs.vtk_compress!r}")
@@ -213,12 +216,17 @@ def _loop(scene, run, steps, out, outputs, result, on_frame, should_stop):
         if writer is None and vtk is None:
             return frame
         x, v = s0.x.numpy(), s0.v.numpy()
-        psi, det = model.element_fields(s0.x)
+        fields = dict(zip(("energy", "det_f"), model.element_fields(s0.x)))
+        if vtk is not None or outputs.usd_color == "von_mises":
+            fields["stress"] = model.element_stress(s0.x)
+            fields["von_mises"] = von_mises(fields["stress"])
         if writer is not None:
-            writer.add_frame(frame_index, frame.time, step, x[surface], v[surface], psi[owner])
+            color = fields[outputs.usd_color][owner] if outputs.usd_color else None
+            writer.add_frame(frame_index, frame.time, step, x[surface], v[surface],
+                             fields["energy"][owner], color)
         if vtk is not None:
-            sigma = model.element_stress(s0.x)
-            vtk.add_frame(frame.time, x, v, psi, sigma, von_mises(sigma), det, owned=True)
+            vtk.add_frame(frame.time, x, v, fields["energy"], fields["stress"],
+                          fields["von_mises"], fields["det_f"], owned=True)
             if time.perf_counter() - flushed[0] > outputs.flush_seconds:
                 vtk.save()
                 flushed[0] = time.perf_counter()
@@ -231,7 +239,7 @@ def _loop(scene, run, steps, out, outputs, result, on_frame, should_stop):
                 from ..io.usd import UsdWriter
 
                 writer = UsdWriter(out / f"{scene.name}.usd", scene.name, local,
-                                   1.0 / (dt * every))
+                                   1.0 / (dt * every), color_field=outputs.usd_color)
             if outputs.vtk:
                 vtk = VtkWriter(out, scene.name, model.rest, model.tets,
                                 compress=outputs.vtk_compress)
