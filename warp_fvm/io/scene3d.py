@@ -218,7 +218,7 @@ def parse_scene3d(data: dict, source: str = "<scene>", default_name: str = "scen
 
 def _probes(root, mesh) -> list[tuple[str, tuple[float, float, float]]]:
     """``[probe]`` or ``[[probe]]``: (name, point) of each, points inside the body, names of the
-    second and later unique (``scene.PROBE_NAME``; default: the index); without any, the
+    second and later checked by ``scene.check_probe_name`` (default: the index); without any, the
     middle of the mesh's far x end."""
     from .scene import check_probe_name
 
