@@ -338,8 +338,3 @@ def load_scene(path: str | Path, overrides=(), *, usd_fps: float | None = None) 
             time.pop("output_every", None)
             time["usd_fps"] = usd_fps
     return parse_scene(data, source, default_name=path.stem)
-
-
-def material_points_nearest(mesh: meshlib.TriMesh, point) -> int:
-    """Index of the vertex nearest ``point`` in material coordinates."""
-    return int(np.argmin(np.sum((mesh.vertices - np.asarray(point)) ** 2, axis=1)))

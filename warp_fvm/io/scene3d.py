@@ -220,6 +220,7 @@ def _probes(root, mesh) -> list[tuple[str, tuple[float, float, float]]]:
     """``[probe]`` or ``[[probe]]``: (name, point) of each, points inside the body, names of the
     second and later checked by ``scene.check_probe_name`` (default: the index); without any, the
     middle of the mesh's far x end."""
+    from ..core.probes import nearest_vertex
     from .scene import check_probe_name
 
     single = isinstance(root.data.get("probe"), dict)
@@ -235,7 +236,7 @@ def _probes(root, mesh) -> list[tuple[str, tuple[float, float, float]]]:
         if i:
             check_probe_name(p, name, names)
         if not tetmesh.contains(mesh.vertices, mesh.tets, point):
-            near = mesh.vertices[np.argmin(np.sum((mesh.vertices - point) ** 2, axis=1))]
+            near = mesh.vertices[nearest_vertex(mesh, point)]
             raise p.error("point", f"is outside the body: in none of its tets (its nearest "
                                    f"vertex is [{near[0]:.6g}, {near[1]:.6g}, {near[2]:.6g}])",
                           list(point))

@@ -38,6 +38,7 @@ from .. import interrupts
 from ..core.builder import ModelBuilder
 from ..core.diagnostics import Frame
 from ..core.fields import FIELDS, von_mises
+from ..core.probes import nearest_vertex
 from ..core.tetmesh import boundary_faces_and_owners
 from ..errors import OutputError, SceneError, SimulationFailure
 from ..io import layout
@@ -199,7 +200,7 @@ def _loop(scene, run, steps, out, outputs, result, on_frame, should_stop):
 
     model, dt, (total, every) = run.model, run.dt, steps
     points = [scene.probe] + [point for _, point in scene.more_probes]
-    probes = [int(np.argmin(np.sum((model.rest - np.asarray(p)) ** 2, axis=1))) for p in points]
+    probes = [nearest_vertex(scene.mesh, p) for p in points]
     faces, owner = boundary_faces_and_owners(model.tets)
     surface, local = np.unique(faces, return_inverse=True)
     local = local.reshape(faces.shape)
@@ -210,12 +211,13 @@ def _loop(scene, run, steps, out, outputs, result, on_frame, should_stop):
 
     def record(step: int, frame_index: int) -> Frame:
         s0 = run.state
-        frame = _frame(model, s0, step, dt, probes)
+        x = s0.x.numpy()
+        frame = _frame(model, s0, x, step, dt, probes)
         result.frame, result.steps = frame, step
         series.write(frame)
         if writer is None and vtk is None:
             return frame
-        x, v = s0.x.numpy(), s0.v.numpy()
+        v = s0.v.numpy()
         fields = dict(zip(("energy", "det_f"), model.element_fields(s0.x)))
         if vtk is not None or outputs.usd_color == "von_mises":
             fields["stress"] = model.element_stress(s0.x)
@@ -290,11 +292,12 @@ def _loop(scene, run, steps, out, outputs, result, on_frame, should_stop):
             result.output_error = exc
 
 
-def _frame(model, state, step: int, dt: float, probes: list[int]) -> Frame:
-    """The diagnostics of a state as a 2D ``Frame``: the first probe vertex's u_x, u_y, then in
-    ``probes`` its u_z and u_x, u_y, u_z of each other probe vertex [m]."""
+def _frame(model, state, x: np.ndarray, step: int, dt: float, probes: list[int]) -> Frame:
+    """The diagnostics of a state (positions ``x`` [n, 3] m, its host copy) as a 2D ``Frame``:
+    the first probe vertex's u_x, u_y, then in ``probes`` its u_z and u_x, u_y, u_z of each other
+    probe vertex [m]."""
     e = model.energies(state)
-    u = (state.x.numpy()[probes] - model.rest[probes]).astype(float)
+    u = (x[probes] - model.rest[probes]).astype(float)
     return Frame(step, step * dt, e["kinetic"], e["elastic"], e["gravity"], e["work"],
                  e["total"], e["min_det_f"], float(u[0, 0]), float(u[0, 1]),
                  tuple(u.ravel()[2:].tolist()))
