@@ -19,7 +19,6 @@ import warp as wp
 import harness
 import numpy_baseline
 from warp_fvm import Simulation
-from warp_fvm.solvers.resident import RESIDENT
 
 SCALAR_BYTES = {"float32": (4, 4), "mixed": (8, 4), "float64": (8, 8)}  # (state, compute)
 TABLE = harness.Table(("cells", 9, ""), ("triangles", 9, ""), ("steps", 5, ""), ("impl", 7, ""),
@@ -57,7 +56,7 @@ def measure(device, nx, ny, *, precision="float32", dt=1e-5, steps=None, repeats
     steps = steps + steps % 2 if steps else default_steps(tris)
     sim = Simulation(scene, device)
     batches = {"ours": harness.synced(lambda: sim.step(steps), device)}
-    resident = isinstance(sim.solver, tuple(RESIDENT.values()))  # what stepping="auto" chose
+    resident = getattr(sim.solver, "resident", False)  # what stepping="auto" chose
     modes = {"ours": "resident" if resident else "graph", "numpy": "host cpu",
              "floor": "bandwidth"}
     if "numpy" in peers:

@@ -1,6 +1,7 @@
 """The one benchmark harness: timing, the results header (device and model, CUDA driver, CPU and
 cores, Warp, NumPy, Python, git commit, UTC date: ``# key: value`` lines atop a CSV or text table,
-a JSON file's ``header``), writers, tables, figures, repeated options and the loop over meshes.
+a JSON file's ``header``), writers, tables, figures, repeated options, the loop over meshes and
+the checked stepping loop (``run_checked``).
 Scripts run as ``python benchmarks/NAME.py``; ``validation/`` ones put this folder on sys.path.
 """
 
@@ -115,16 +116,23 @@ def _command(*args) -> str:
 
 
 @functools.cache
+def _nvidia_driver() -> str:
+    """The driver version nvidia-smi reports ("" without it), asked once per process."""
+    smi = _command("nvidia-smi", "--query-gpu=driver_version", "--format=csv,noheader")
+    return smi.splitlines()[0] if smi else ""
+
+
+@functools.cache
 def _machine() -> dict:
     cpu = platform.processor() or platform.machine()
     with contextlib.suppress(OSError, StopIteration):
         cpu = next(line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo")
                    if line.startswith("model name"))
-    if commit := os.environ.get("WARP_FVM_COMMIT", ""):  # a copy of the tree without its .git
-        return dict(cpu=cpu, cores=os.cpu_count(), commit=commit)
-    commit = _command("git", "rev-parse", "--short=12", "HEAD")
-    dirty = commit and _command("git", "status", "--porcelain", "--untracked-files=no")
-    return dict(cpu=cpu, cores=os.cpu_count(), commit=commit + ("+dirty" if dirty else ""))
+    commit = os.environ.get("WARP_FVM_COMMIT", "")  # names a copy of the tree without its .git
+    if not commit and (commit := _command("git", "rev-parse", "--short=12", "HEAD")):
+        if _command("git", "status", "--porcelain", "--untracked-files=no"):
+            commit += "+dirty"
+    return dict(cpu=cpu, cores=os.cpu_count(), commit=commit)
 
 
 def header(device="cpu") -> dict:
@@ -138,8 +146,8 @@ def header(device="cpu") -> dict:
         if isinstance(driver, int):
             driver = (driver // 1000, driver % 1000 // 10) if driver else None
         h["cuda_driver"] = ".".join(map(str, driver)) if driver else "unknown"
-        if smi := _command("nvidia-smi", "--query-gpu=driver_version", "--format=csv,noheader"):
-            h["nvidia_driver"] = smi.splitlines()[0]
+        if smi := _nvidia_driver():
+            h["nvidia_driver"] = smi
     return dict(h, **_machine(), warp=wp.__version__, numpy=np.__version__,
                 python=platform.python_version(),
                 date=datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%MZ"))
@@ -243,6 +251,23 @@ def save(fig, path, dpi: int = 120, **layout) -> Path:
     fig.savefig(_open(path), dpi=dpi)
     plt.close(fig)
     return Path(path)
+
+
+def run_checked(sim, every: int, sample=None):
+    """Step ``sim`` to its end ``every`` steps at a time: the ``sample(frame)`` of each output
+    frame, taken before its failure check, and the SimulationFailure that stopped it (or None)."""
+    from warp_fvm import SimulationFailure
+
+    samples = []
+    try:
+        while sim.step_count < sim.total_steps:
+            sim.step(every)
+            frame = sim.diagnostics()
+            samples.append(sample and sample(frame))
+            sim.check(frame)
+    except SimulationFailure as exc:
+        return samples, exc
+    return samples, None
 
 
 def parse_sizes(text: str) -> list[tuple[str, int, int]]:

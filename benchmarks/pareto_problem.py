@@ -44,14 +44,19 @@ def make_scene(load: str, ny: int, method: str = "verlet", dt: float = 1e-4,
 
 
 @functools.cache
-def limit(ny: int, method: str, scheme: str = "triangle", diagonal: str = "alternate") -> float:
-    """Predicted critical step [s] of ``method`` (symplectic Euler's for an implicit one) from
-    ω_max of the ny mesh at rest (the load does not enter)."""
-    from warp_fvm.core.stability import critical_dt
+def omega_max(ny: int, scheme: str = "triangle", diagonal: str = "alternate") -> float:
+    """ω_max [rad/s] of the ny mesh at rest (the load does not enter), once per mesh."""
     from warp_fvm.io.scene_build import scene_omega_max
 
-    omega = scene_omega_max(make_scene("traction", ny, scheme=scheme, diagonal=diagonal))
-    return critical_dt(omega, method if method in EXPLICIT else "symplectic_euler")
+    return scene_omega_max(make_scene("traction", ny, scheme=scheme, diagonal=diagonal))
+
+
+def limit(ny: int, method: str, scheme: str = "triangle", diagonal: str = "alternate") -> float:
+    """Predicted critical step [s] of ``method`` (symplectic Euler's for an implicit one)."""
+    from warp_fvm.core.stability import critical_dt
+
+    return critical_dt(omega_max(ny, scheme, diagonal),
+                       method if method in EXPLICIT else "symplectic_euler")
 
 
 def choose_dt(target: float, explicit: bool, output: float = OUTPUT) -> tuple[float, int]:

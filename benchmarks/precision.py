@@ -15,7 +15,7 @@ import numpy as np
 import warp as wp
 
 import harness
-from warp_fvm import Simulation, SimulationFailure, load_scene, parse_scene
+from warp_fvm import Simulation, load_scene, parse_scene
 from warp_fvm.core.precision import PRECISIONS as NAMED, Precision
 
 PRECISIONS = {"float32": NAMED["float32"], "mixed": NAMED["mixed"],  # mixed_acc64: float64 sums
@@ -47,16 +47,12 @@ def drift_row(name: str, offset, duration: float, device: str, cells) -> dict:
     change of the total energy ``series`` [J] at each output frame's ``times`` [s]."""
     scene = parse_scene(beam_scene(offset, duration, cells))
     sim = Simulation(dataclasses.replace(scene, precision=PRECISIONS[name]), device)
-    frames, failure = [sim.diagnostics()], ""
+    frames = [sim.diagnostics()]
     start = time.perf_counter()
-    try:
-        while sim.step_count < scene.time.steps:
-            sim.step(scene.time.output_every)
-            frames.append(sim.diagnostics())
-            sim.check(frames[-1])
-    except SimulationFailure as exc:
-        failure = str(exc)[:80]
+    more, exc = harness.run_checked(sim, scene.time.output_every, lambda frame: frame)
     wall = time.perf_counter() - start
+    frames += more
+    failure = str(exc)[:80] if exc else ""
     series = np.array([f.total for f in frames]) - frames[0].total
     mech, last = max(f.kinetic + f.elastic for f in frames), frames[-1]
     return {"precision": name, "offset_x": offset[0], "offset_y": offset[1], "steps": last.step,

@@ -36,7 +36,7 @@ def grid(images: list[Path], path: Path) -> Path:
 
 def main() -> None:
     args = harness.parser(__doc__.split("\n\n")[0], device=False,
-                          out=harness.HERE.parent / "docs" / "seed").parse_args()
+                          out=harness.DOCS / "seed").parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     from warp_fvm import quiet, render
     from warp_fvm.cli import main as cli

@@ -18,7 +18,7 @@ import numpy as np
 import harness
 import warp as wp
 
-from warp_fvm import Simulation, SimulationFailure, load_scene, parse_scene, quiet
+from warp_fvm import Simulation, load_scene, parse_scene, quiet
 from warp_fvm.core.materials import lame, material_class
 from warp_fvm.core.stability import critical_dt
 from warp_fvm.io.scene_build import scene_omega_max
@@ -43,21 +43,6 @@ def scene(cells, poisson, method="symplectic_euler", dt=1e-3, steps=1000, every=
         "integrator": {"method": method}, "fixed": [{"side": "left"}]}, **extra))
 
 
-def run_checked(sim, every: int, sample=None):
-    """Step ``sim`` to its end ``every`` steps at a time: the ``sample(frame)`` of each output
-    frame, taken before its failure check, and the SimulationFailure that stopped it (or None)."""
-    samples = []
-    try:
-        while sim.step_count < sim.total_steps:
-            sim.step(every)
-            frame = sim.diagnostics()
-            samples.append(sample and sample(frame))
-            sim.check(frame)
-    except SimulationFailure as exc:
-        return samples, exc
-    return samples, None
-
-
 def largest_stable_dt(cells, poisson, method, predicted, steps, seed=0) -> float:
     """The largest dt [s] (to 1 %, bisected in [0.2, 3] × ``predicted``) at which ``steps`` steps
     from random vertex velocities (1e-3 m/s) pass the failure checks; NaN if 0.2 × fails."""
@@ -66,7 +51,7 @@ def largest_stable_dt(cells, poisson, method, predicted, steps, seed=0) -> float
         v = 1e-3 * np.random.default_rng(seed).standard_normal((sim.model.vertex_count, 2))
         v[sim.model.fixed_mask] = 0.0
         sim.state.v.assign(v.astype(sim.model.precision.state_np))
-        return run_checked(sim, sim.scene.time.output_every)[1] is None
+        return harness.run_checked(sim, sim.scene.time.output_every)[1] is None
 
     lo, hi = 0.2 * predicted, 3.0 * predicted  # log-midpoint 0.77 p: not the prediction itself
     if not stable(lo):
@@ -86,14 +71,14 @@ def implicit_rows(poisson=0.3, cells=(14, 4), duration=2.0):
     steps = round(duration / (0.1 * dt_c)) // 10 * 10  # the reference probe every 10 steps
     ref = Simulation(scene(cells, poisson, "verlet", 0.1 * dt_c, steps, 10, **load), "cpu")
     probe = attrgetter("time", "probe_uy")  # (t [s], probe u_y [m]) of a frame
-    t_ref, u_ref = np.array([(0.0, 0.0)] + run_checked(ref, 10, probe)[0]).T
+    t_ref, u_ref = np.array([(0.0, 0.0)] + harness.run_checked(ref, 10, probe)[0]).T
     rows = []
     for method in ("implicit_euler", "implicit_midpoint"):
         for factor in (1, 10, 50, 100):
             dt = factor * dt_c
             sc = scene(cells, poisson, method, dt, max(1, round(duration / dt)), 1, **load)
             sim, start = Simulation(sc, "cpu"), time.perf_counter()
-            tu, failure = run_checked(sim, 1, probe)
+            tu, failure = harness.run_checked(sim, 1, probe)
             t, u = np.array([(0.0, 0.0)] + tu[:-1 if failure else None]).T  # the failed one out
             err, stats = np.sqrt(np.mean((u - np.interp(t, t_ref, u_ref)) ** 2)), sim.solver.stats
             rows.append(dict(method=method, dt_over_explicit_limit=factor, dt=dt,
@@ -152,7 +137,7 @@ def stvk_figures(out) -> None:
     for model in ("stvk", "neo_hookean"):
         sim = Simulation(load_scene("crush", [f'material.model="{model}"']), "cpu")
         free = ~sim.model.fixed_mask
-        tf, failed = run_checked(sim, sim.scene.time.output_every, lambda frame: (
+        tf, failed = harness.run_checked(sim, sim.scene.time.output_every, lambda frame: (
             frame.time, np.linalg.norm(sim.elastic_forces()[free], axis=1).mean()))
         t, f = np.array([(0.0, 0.0)] + tf).T
         end = f"failed at t = {failed.time:.3g} s" if failed else "completed"

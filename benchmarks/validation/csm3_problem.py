@@ -7,6 +7,7 @@ and frequency; ``error`` = max(|A_y/A_ref − 1|, |f/f_ref − 1|) (targets 0.3 
 the stepping loop (probe reads, failure checks); ``setup_s``: scene, mesh file, critical step [s].
 """
 
+import functools
 import sys
 import tempfile
 import time
@@ -33,7 +34,6 @@ PAPER = {"uy_mean": -63.607e-3, "uy_amplitude": 65.160e-3, "ux_mean": -14.305e-3
 SAMPLE = 1e-3  # s between probe samples
 CHECK_EVERY = 0.1  # s between failure checks
 PERIOD_GUESS = 1.0 / PAPER["frequency"]  # s: how long to run (with margin) for K minima
-_MESH_DIR = Path(tempfile.mkdtemp(prefix="csm3_meshes_"))
 
 
 @dataclass(frozen=True)
@@ -53,10 +53,16 @@ class Config:
         return f"{self.nx}x{self.ny}"
 
 
+@functools.cache
+def _mesh_dir() -> Path:
+    """The temporary folder of this process's mesh files (made at the first mesh, not at import)."""
+    return Path(tempfile.mkdtemp(prefix="csm3_meshes_"))
+
+
 def scene_dict(c: Config, dt: float = 1e-5, duration: float = 2.0) -> dict:
     """The scene of ``scenes/csm3.toml`` for configuration ``c`` (step dt [s], duration [s]), its
     .msh written once per process into a temporary folder."""
-    mesh = _MESH_DIR / f"csm3_{c.cells}_{c.diagonal}.msh"
+    mesh = _mesh_dir() / f"csm3_{c.cells}_{c.diagonal}.msh"
     if not mesh.exists():
         make_csm3.write_msh(mesh, c.nx, c.ny, c.diagonal)
     return {"name": "csm3", "precision": c.precision, "mesh": {"path": str(mesh)},
@@ -98,7 +104,7 @@ def run(c: Config, device: str = "cpu", periods: int = 1, duration: float | None
     build = time.perf_counter() - start
     out = sample_tip(sim, every, total, periods if duration is None else None)
     out["setup_s"] += build
-    return {"config": c, "limit": limit, "dt_over_limit": dt / limit, **out}
+    return {"dt_over_limit": dt / limit, **out}
 
 
 def sample_tip(sim, every: int, total: float, periods: int | None = 1) -> dict:
