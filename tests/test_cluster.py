@@ -151,6 +151,32 @@ def test_task_that_raises_is_retried_then_reported_and_resumed(tmp_path, farm, c
     assert [r["status"] for r in table(out)] == ["done"] * 8
 
 
+def test_retry_bound_to_workers_that_have_left_runs_anyway(tmp_path, farm, monkeypatch, caplog):
+    """A retry goes only to the other workers; if they have all left by then (the worker list it
+    was given was stale), no worker could ever start it, so the client resubmits it to any. The
+    stale list is simulated: the first one asked for after the failure names the failing worker
+    and one that does not exist."""
+    out = tmp_path / "sweep"
+    plan = SweepPlan.create(TRACTION, ["time.duration=0.02", "material.young=[1e5,2e5]"], out,
+                            usd=False, batch_size=2)
+    out.mkdir()
+    (blocker := out / "cantilever_traction_1").write_text("in the way")
+    live, stale = farm.workers, []
+
+    def on_result(o):
+        if "error" in o:
+            blocker.unlink()  # the retry can succeed wherever it runs
+            stale.append([o["worker"], "tcp://192.0.2.1:9"])
+
+    monkeypatch.setattr(farm, "workers", lambda: stale.pop() if stale else live())
+    deadline = time.monotonic() + 60
+    result = run_on_cluster(plan, farm, retries=1, on_result=on_result,
+                            should_stop=lambda: time.monotonic() > deadline)
+    assert not result.interrupted and result.retries == 1 and result.count("done") == 2
+    assert "its workers left; resubmitted to any" in caplog.text
+    assert [r["status"] for r in table(out)] == ["done", "done"]
+
+
 def test_failing_variant_fails_alone(tmp_path, farm, cpu, capsys):
     out = tmp_path / "sweep"
     young = [1e6, 1e5, 2e6, 5e4]  # 1e5 and 5e4 invert a triangle

@@ -18,6 +18,7 @@ a time (``worker-saturation = 1.0``: a dying worker takes only the batch it runs
 from __future__ import annotations
 
 import contextlib
+import itertools
 import logging
 import queue
 import threading
@@ -243,23 +244,35 @@ def _run_on_cluster(plan, farm, device, retries, window, should_stop, on_progres
     result = FarmResult(plan, device, len(farm.workers()), size, len(pending), rows)
     table = SweepTable(plan, rows)
     window = window or 2 * slots
-    inflight, tag = {}, uuid.uuid4().hex[:8]
+    inflight, tag, serial = {}, uuid.uuid4().hex[:8], itertools.count()
     done_queue = as_completed()
     start = last_shown = wallclock.perf_counter()
 
     def submit(batch, attempt, avoid=None):
-        others = [w for w in farm.workers() if w != avoid] if avoid else None
+        # A retry goes to the other workers only: a loose restriction would let the scheduler
+        # (work stealing) hand it back to the worker it failed on while the others are busy.
+        others = [w for w in farm.workers() if w != avoid] if avoid else []
         payload = [(i, *plan.variants[i]) for i in batch]
         future = farm.client.submit(
             batch_task, payload, str(plan.out_dir), device, plan.usd, pure=False,
-            key=f"warp-fvm-{plan.name}-{batch[0]}-{attempt}-{tag}",
-            **({"workers": others, "allow_other_workers": True} if others else {}))
-        inflight[future] = (batch, attempt)
+            key=f"warp-fvm-{plan.name}-{batch[0]}-{attempt}-{next(serial)}-{tag}",
+            **({"workers": others, "allow_other_workers": False} if others else {}))
+        inflight[future] = (batch, attempt, frozenset(others))
         done_queue.add(future)
+
+    def rescue():  # a retry bound to workers that have all left since: any worker may run it
+        live = set(farm.workers())
+        for future, (batch, attempt, allowed) in list(inflight.items()):
+            if allowed and not allowed & live:
+                log.warning("batch of variants %s-%s: its workers left; resubmitted to any",
+                            batch[0], batch[-1])
+                future.cancel()
+                del inflight[future]
+                submit(batch, attempt)
 
     def show():
         if on_progress is not None:
-            running = sum(len(b) for b, _ in list(inflight.values())[:slots])
+            running = sum(len(b) for b, *_ in list(inflight.values())[:slots])
             on_progress(progress_of(result, running, start))
 
     def stop():  # cancel what no worker has started; the running batches end
@@ -279,13 +292,14 @@ def _run_on_cluster(plan, farm, device, retries, window, should_stop, on_progres
             if not done_queue.has_ready():
                 wallclock.sleep(poll)
                 if wallclock.perf_counter() - last_shown > 1.0:
+                    rescue()
                     show()
                     last_shown = wallclock.perf_counter()
                 continue
             for future in done_queue.next_batch(block=False):
                 if future not in inflight:  # cancelled
                     continue
-                batch, attempt = inflight.pop(future)
+                batch, attempt, _ = inflight.pop(future)
                 try:
                     out = future.result()
                 except Exception as exc:  # noqa: BLE001 - KilledWorker, CommClosedError, ...
