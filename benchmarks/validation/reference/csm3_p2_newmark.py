@@ -33,11 +33,16 @@ prints the wall time and writes the tip displacement every step (t, u_x(A), u_y(
 
 from __future__ import annotations
 
-import argparse
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # validation/, for peaks.py
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # benchmarks/, for harness.py
+import harness  # noqa: E402
+import peaks  # noqa: E402
 
 CENTRE, RADIUS, TIP_X, Y_LOW, THICKNESS = (0.2, 0.2), 0.05, 0.6, 0.19, 0.02  # m
 LAM, MU, RHO, GRAVITY = 2.0e6, 0.5e6, 1000.0, (0.0, -2.0)  # Pa, Pa, kg/m³, m/s²
@@ -172,18 +177,15 @@ def simulate(nx: int, ny: int, dt: float, duration: float, log_every: float = 0.
             "newton": newton, "steps": steps, "wall_s": time.perf_counter() - start}
 
 
-def write_series(path: Path, result: dict, header: str) -> None:
-    """CSV of t [s], ux, uy [m] with a comment header."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w") as fh:
-        fh.write(f"# {header}\n")
-        fh.write("t,ux,uy\n")
-        for t, x, y in zip(result["t"], result["ux"], result["uy"]):
-            fh.write(f"{t:.6f},{x:.9e},{y:.9e}\n")
+def write_series(path: Path, result: dict, about: str) -> Path:
+    """CSV of t [s], ux, uy [m]: the harness header, ``about`` as a comment, the samples."""
+    rows = "".join(f"{t:.6f},{x:.9e},{y:.9e}\n"
+                   for t, x, y in zip(result["t"], result["ux"], result["uy"]))
+    return harness.write_text(path, f"# {about}\nt,ux,uy\n{rows}")
 
 
 def main(argv=None) -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = harness.parser(__doc__.splitlines()[0], device=False)
     p.add_argument("--cells", type=int, nargs=2, default=(70, 4))
     p.add_argument("--dt", type=float, default=1e-3)
     p.add_argument("--duration", type=float, default=1.45)
@@ -191,11 +193,6 @@ def main(argv=None) -> None:
     p.add_argument("--out", type=Path)
     a = p.parse_args(argv)
     r = simulate(*a.cells, a.dt, a.duration, clamp=a.clamp)
-    import sys
-
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    import peaks
-
     y = peaks.swing(r["t"], r["uy"], periods=1)
     x = peaks.companion(r["t"], r["ux"], y)
     print(f"P2 {a.cells[0]}x{a.cells[1]}, {r['dofs']} dofs, dt {a.dt:g} s: {r['steps']} steps, "
@@ -203,19 +200,14 @@ def main(argv=None) -> None:
           f"{y.frequency:.6f} Hz, u_y = {1e3 * y.mean:.4f} ± {1e3 * y.amplitude:.4f} mm, "
           f"u_x = {1e3 * x.mean:.4f} ± {1e3 * x.amplitude:.4f} mm")
     if a.out is not None:
-        import datetime
-        import platform
-
         import scipy
         import skfem
 
-        write_series(a.out, r, f"CSM3 reference: P2 {a.cells[0]}x{a.cells[1]} ({r['dofs']} dofs),"
-                     f" {a.clamp} clamp,"
-                     f" Newmark average acceleration dt {a.dt:g} s, consistent mass; "
-                     f"scikit-fem {skfem.__version__}, scipy {scipy.__version__}, "
-                     f"{platform.processor() or platform.machine()}, {datetime.date.today()}; "
-                     f"wall {r['wall_s']:.0f} s; made by csm3_p2_newmark.py")
-        print(f"wrote {a.out}")
+        print("wrote " + str(write_series(
+            a.out, r, f"CSM3 reference: P2 {a.cells[0]}x{a.cells[1]} ({r['dofs']} dofs), "
+            f"{a.clamp} clamp, Newmark average acceleration dt {a.dt:g} s, consistent mass; "
+            f"scikit-fem {skfem.__version__}, scipy {scipy.__version__}; wall {r['wall_s']:.0f} "
+            "s; made by csm3_p2_newmark.py")))
 
 
 if __name__ == "__main__":

@@ -17,15 +17,11 @@ against it and the paper on the same window, and the error-vs-wall-time chart.
    The edge + node strain blend of ``alpha_blend.py`` (not a scheme of the package) is drawn
    apart at its estimated wall (``blend_points``).
 
-Each CSV names the device, Warp version, commit and date in its first line.
+Each CSV carries the harness header (device, Warp, commit, date: ``benchmarks/harness.py``).
 """
 
 from __future__ import annotations
 
-import argparse
-import csv
-import datetime
-import subprocess
 import sys
 from pathlib import Path
 
@@ -33,7 +29,9 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
+sys.path.insert(0, str(HERE.parents[1]))  # benchmarks/, for harness.py
 import csm3_problem  # noqa: E402
+import harness  # noqa: E402
 import peaks  # noqa: E402
 
 TARGET = 0.003  # amplitude and frequency within 0.3 % of the reference
@@ -53,7 +51,9 @@ def describe(path: Path) -> dict:
 
 def load(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """t [s], ux, uy [m] of a stored series."""
-    data = np.loadtxt(path, delimiter=",", comments="#", skiprows=2)
+    with open(path) as f:  # the header's comment lines, then the column names
+        data = np.loadtxt((line for line in f if not line.startswith("#")), delimiter=",",
+                          skiprows=1)
     return data[:, 0], data[:, 1], data[:, 2]
 
 
@@ -162,31 +162,11 @@ def compare(rows: list[dict], ref: dict) -> list[dict]:
 
 def reread(path: Path) -> list[dict]:
     """Rows of an earlier ``against.csv`` (the runs, not their errors)."""
-    with open(path) as fh:
-        fh.readline()
-        rows = list(csv.DictReader(fh))
+    rows = harness.read_csv(path)
     numeric = ("triangles", "dt_factor", "dt", "wall_s", "frequency", "uy_mean",
                "uy_amplitude", "ux_mean", "ux_amplitude")
     keep = ("scheme", "cells", "precision", "failure") + numeric
     return [{k: (float(r[k]) if k in numeric else r[k]) for k in keep} for r in rows]
-
-
-def header(device: str) -> str:
-    import warp as wp
-
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                            text=True, cwd=HERE).stdout.strip()
-    return (f"# device {device} ({wp.get_device(device).name}), warp {wp.__version__}, commit "
-            f"{commit}, {datetime.date.today()}\n")
-
-
-def write(path: Path, rows: list[dict], first: str) -> None:
-    with open(path, "w", newline="") as fh:
-        fh.write(first)
-        w = csv.DictWriter(fh, list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
-    print(f"wrote {path}")
 
 
 def blend_points() -> list[tuple[float, float, str]]:
@@ -196,11 +176,9 @@ def blend_points() -> list[tuple[float, float, str]]:
     runs, cost = HERE / "alpha_blend_0175.csv", HERE / "alpha_blend_cost.csv"
     if not (runs.exists() and cost.exists()):
         return []
-    read = (lambda path: [r for r in csv.DictReader(line for line in open(path)
-                                                    if not line.startswith("#"))])
-    wall = {r["cells"]: float(r["estimated_wall_s"]) for r in read(cost)}
+    wall = {r["cells"]: float(r["estimated_wall_s"]) for r in harness.read_csv(cost)}
     out = []
-    for r in read(runs):
+    for r in harness.read_csv(runs):
         err = max(abs(float(r["uy_amplitude_vs_ref"])), abs(float(r["frequency_vs_ref"])))
         if np.isfinite(wall.get(r["cells"], float("nan"))):
             out.append((wall[r["cells"]], err, r["cells"]))
@@ -208,15 +186,10 @@ def blend_points() -> list[tuple[float, float, str]]:
 
 
 def chart(rows: list[dict], path: Path, device: str) -> dict | None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     ok = [r for r in rows if not r["failure"]]
     within = [r for r in ok if r["error_vs_ref"] <= TARGET]
     best = min(within, key=lambda r: r["wall_s"]) if within else None
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig, ax = harness.figure(figsize=(7, 4.5))
     for scheme, marker in (("edge", "o"), ("triangle", "s")):
         pts = [r for r in ok if r["scheme"] == scheme]
         ax.scatter([r["wall_s"] for r in pts], [100 * r["error_vs_ref"] for r in pts],
@@ -243,53 +216,37 @@ def chart(rows: list[dict], path: Path, device: str) -> dict | None:
     ax.set_ylabel("max(|amplitude|, |frequency|) error vs P2 reference [%]")
     ax.set_title("CSM3, first period after release: error against the P2 reference")
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    print(f"wrote {path}")
+    print(f"wrote {harness.save(fig, path)}")
     return best
 
 
 def main(argv=None) -> None:
-    import warp as wp
-
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--device", default="cpu")
-    p.add_argument("--quick", action="store_true")
-    p.add_argument("--repeat", type=int, default=1)
-    p.add_argument("--docs", type=Path, default=HERE.parents[2] / "docs")
-    p.add_argument("--reuse", action="store_true",
-                   help="take the runs from the existing against.csv (new reference series)")
+    p = harness.parser(__doc__.splitlines()[0], quick="70 × 4 only, both schemes", out="docs")
+    p.add_argument("--repeat", type=int, default=1, help="runs of each configuration (best)")
     a = p.parse_args(argv)
-    wp.config.quiet = True
-    first = header(a.device)
+    device = harness.init_device(a.device)
     conv = convergence_rows()
     for r in conv:
         print(f"P2 {r['nx']}x{r['ny']} dt {r['dt']:g} {r['clamp']}: f {r['frequency']:.6f} Hz, "
               f"u_y {1e3 * r['uy_mean']:.4f} ± {1e3 * r['uy_amplitude']:.4f} mm, u_x "
               f"{1e3 * r['ux_mean']:.4f} ± {1e3 * r['ux_amplitude']:.4f} mm")
-    write(HERE / "convergence.csv", conv, "# the stored P2 reference series, first period\n")
+    print(f"wrote {harness.write_csv(HERE / 'convergence.csv', conv)}")
     periods = period_rows()
     for r in periods:
         print(f"long series, period {r['period']}: f {r['frequency']:.5f} Hz, u_y "
               f"{1e3 * r['uy_mean']:.4f} ± {1e3 * r['uy_amplitude']:.4f} mm")
     if periods:
-        write(HERE / "periods.csv", periods, "# the long P2 reference series, per period\n")
+        print(f"wrote {harness.write_csv(HERE / 'periods.csv', periods)}")
     ref = reference()
+    vs_paper = {k: 100 * (ref[k] / PAPER[k] - 1) for k in ("frequency", "uy_amplitude")}
     print(f"reference {ref['file']}: f {ref['frequency']:.6f} Hz, amplitude "
           f"{1e3 * ref['uy_amplitude']:.4f} mm (paper {PAPER['frequency']} Hz, "
-          f"{1e3 * PAPER['uy_amplitude']:.3f} mm: {100 * (ref['frequency'] / PAPER['frequency'] - 1):+.3f} %, "
-          f"{100 * (ref['uy_amplitude'] / PAPER['uy_amplitude'] - 1):+.3f} %)")
-    suffix = "" if a.device == "cpu" else f"_{a.device.replace(':', '')}"
-    path = HERE / f"against{suffix}.csv"
-    if a.reuse:
-        with open(path) as fh:
-            first = fh.readline()
-        raw = reread(path)
-    else:
-        raw = ours(QUICK if a.quick else CONFIGS, a.device, a.repeat)
-    rows = compare(raw, ref)
-    write(path, rows, first)
-    best = chart(rows, a.docs / f"csm3_reference{suffix}.png", a.device)
+          f"{1e3 * PAPER['uy_amplitude']:.3f} mm: {vs_paper['frequency']:+.3f} %, "
+          f"{vs_paper['uy_amplitude']:+.3f} %)")
+    suffix = harness.device_tag(device)  # "" on the CPU, "_h100" on an H100
+    rows = compare(ours(QUICK if a.quick else CONFIGS, a.device, a.repeat), ref)
+    print(f"wrote {harness.write_csv(HERE / f'against{suffix}.csv', rows, device=device)}")
+    best = chart(rows, a.out / f"csm3_reference{suffix}.png", a.device)
     if best is None:
         print("no configuration within 0.3 % of the reference")
     else:
