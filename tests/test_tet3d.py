@@ -223,14 +223,33 @@ def test_builder_dispatch_and_3d_only_checks(mesh):
         b.fix("east")
 
 
-@pytest.mark.parametrize("bad,match", [("inverted", "inverted"), ("degenerate", "degenerate")])
-def test_bad_tets_are_refused(bad, match):
-    X = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]])
-    T = np.array([[0, 2, 1, 3]]) if bad == "inverted" else np.array([[0, 1, 2, 3]])
-    if bad == "degenerate":
-        X[3] = [0.5, 0.5, 0.0]
+# The corpus of inconsistent tet meshes: (vertices beyond the unit tet's four, tets, the error).
+# Vertex 4 lies above the face [0, 1, 2] like vertex 3, vertex 5 below it.
+ABOVE, BELOW = [0.2, 0.2, 0.5], [0.3, 0.3, -1.0]
+BAD_TETS = {
+    "inverted": ([], [[0, 2, 1, 3]], r"tet 0 \[0, 2, 1, 3\] is inverted"),
+    "degenerate": ([[0.5, 0.0, 0.0]], [[0, 1, 2, 3], [0, 1, 4, 3]],
+                   r"tet 1 \[0, 1, 4, 3\] is degenerate"),
+    "unused vertex": ([ABOVE], [[0, 1, 2, 3]], "vertex 4 is used by no tet"),
+    "repeated": ([], [[0, 1, 2, 3], [1, 2, 0, 3]], r"tet 1 \[1, 2, 0, 3\] repeats tet 0"),
+    "same side": ([ABOVE], [[0, 1, 2, 3], [0, 1, 2, 4]], r"tet 1 \[0, 1, 2, 4\] overlaps tet 0"),
+    "three on a face": ([ABOVE, BELOW], [[0, 1, 2, 3], [0, 2, 1, 5], [0, 1, 2, 4]],
+                        r"tet 2 \[0, 1, 2, 4\] overlaps tet 0"),
+}
+
+
+@pytest.mark.parametrize("bad", sorted(BAD_TETS))
+def test_bad_tets_are_refused(bad):
+    extra, tets, match = BAD_TETS[bad]
+    X = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]] + extra)
     with pytest.raises(ValueError, match=match):
-        build_tet_mesh(X, T)
+        build_tet_mesh(X, np.array(tets))
+
+
+def test_tets_on_either_side_of_a_face_are_accepted():
+    X = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0], BELOW])
+    mesh = build_tet_mesh(X, np.array([[0, 1, 2, 3], [0, 2, 1, 4]]))
+    assert mesh.tet_count == 2 and len(mesh.sides["boundary"]) == 6
 
 
 def test_traction_loads_sum_to_t_times_area():

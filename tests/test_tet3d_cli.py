@@ -105,12 +105,17 @@ def test_2d_only_flags_exit_2(tmp_path, capfd, flag):
 
 
 @pytest.mark.parametrize("bad,words", [("inverted", "is inverted"),
-                                       ("degenerate", "is degenerate")])
-def test_inverted_or_degenerate_tets_exit_2(tmp_path, capfd, bad, words):
+                                       ("degenerate", "is degenerate"),
+                                       ("unused vertex", "is used by no tet"),
+                                       ("repeated", "repeats tet 0"),
+                                       ("same side", "overlaps tet 0")])
+def test_inconsistent_tets_exit_2(tmp_path, capfd, bad, words):
     X = [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]]
-    T = [[0, 2, 1, 3]] if bad == "inverted" else [[0, 1, 2, 3]]
-    if bad == "degenerate":
-        X[3] = [0.5, 0.5, 0.0]
+    X += {"degenerate": [[0.5, 0.0, 0.0]], "unused vertex": [[0.2, 0.2, 0.5]],
+          "same side": [[0.2, 0.2, 0.5]]}.get(bad, [])
+    T = {"inverted": [[0, 2, 1, 3]], "degenerate": [[0, 1, 2, 3], [0, 1, 4, 3]],
+         "unused vertex": [[0, 1, 2, 3]],
+         "repeated": [[0, 1, 2, 3], [0, 1, 2, 3]], "same side": [[0, 1, 2, 3], [0, 1, 2, 4]]}[bad]
     data = _scene(mesh={"vertices": X, "tets": T, "sides": {"base": [0, 1, 2]}},
                   fixed=[{"side": "base"}], traction=[])
     path = tmp_path / "tet.toml"
@@ -118,6 +123,17 @@ def test_inverted_or_degenerate_tets_exit_2(tmp_path, capfd, bad, words):
     assert main(["run", str(path), "--out", str(tmp_path / "o")]) == 2
     line = one_error_line(capfd)
     assert words in line and "mesh.tets" in line
+
+
+def test_auto_step_with_every_vertex_fixed_exit_2(tmp_path, capfd):
+    """As in 2D: no free vertex, no stable step to predict (it was a NaN warning and a vague
+    'not a positive number')."""
+    code = main(["run", "cantilever_3d", "--out", str(tmp_path / "o"), "--set",
+                 'fixed.0.side="boundary"', "--set", "mesh.cells=[2,1,1]"])  # no inner vertex
+    assert code == 2
+    line = one_error_line(capfd)
+    assert "time.dt" in line and "needs a free vertex" in line
+    assert not (tmp_path / "o").exists()
 
 
 def test_inline_tet_mesh_runs(tmp_path):

@@ -60,8 +60,10 @@ def omega_max_of(apply, mass: np.ndarray, free: np.ndarray, iterations: int = 30
                  rtol: float = 1e-6, seed: int = 0, dim: int = 2) -> float:
     """ω_max [rad/s] of M⁻¹K for a stiffness ``apply(u) -> K u`` [N] (u of shape
     [vertex_count, dim]), by power iteration on M^{-½} K M^{-½} over the free vertices."""
+    if not np.any(free):
+        return 0.0  # nothing moves: no bound on the step (critical_dt: inf)
     rng = np.random.default_rng(seed)
-    s = np.where(free, 1.0 / np.sqrt(mass), 0.0)[:, None]  # M^{-½} on free vertices, 0 on fixed
+    s = np.where(free, 1.0 / np.sqrt(np.where(free, mass, 1.0)), 0.0)[:, None]  # M^{-½}, 0 fixed
     y = rng.standard_normal((len(mass), dim)) * (s > 0)
     y /= hostmath.norm(y)
     value = 0.0

@@ -102,7 +102,10 @@ def boundary_faces_and_owners(tets: np.ndarray) -> tuple[np.ndarray, np.ndarray]
 
 def check_tets(vertices: np.ndarray, tets: np.ndarray) -> None:
     """ValueError (one line, naming the first bad tet) for bad shapes, indices out of range,
-    non-finite coordinates, inverted (V < 0) or degenerate (|V| ≤ tol · h³) tets."""
+    vertices no tet uses, non-finite coordinates, inverted (V < 0) or degenerate (|V| ≤ tol ·
+    h³) tets, a tet given twice, and two tets on the same side of a face they share
+    (overlapping: a positive tet's outward faces, ``FACE_OF_CORNER``, meet a neighbour's with
+    the opposite orientation)."""
     if vertices.ndim != 2 or vertices.shape[1] != 3 or not len(vertices):
         raise ValueError(f"vertices must have shape [n, 3], got {vertices.shape}")
     if tets.ndim != 2 or tets.shape[1] != 4 or not len(tets):
@@ -111,6 +114,9 @@ def check_tets(vertices: np.ndarray, tets: np.ndarray) -> None:
         raise ValueError("vertex coordinates must be finite")
     if tets.min() < 0 or tets.max() >= len(vertices):
         raise ValueError(f"tet vertex indices must be in [0, {len(vertices) - 1}]")
+    unused = np.setdiff1d(np.arange(len(vertices)), tets.ravel())
+    if unused.size:  # it would have no mass (a mesh file's stray points are dropped on reading)
+        raise ValueError(f"vertex {unused[0]} is used by no tet ({unused.size} such)")
     volume = tet_volumes(vertices, tets)
     edges = np.stack([vertices[tets[:, i]] - vertices[tets[:, j]]
                       for i, j in itertools.combinations(range(4), 2)], axis=1)
@@ -125,6 +131,24 @@ def check_tets(vertices: np.ndarray, tets: np.ndarray) -> None:
         e = int(np.flatnonzero(inverted)[0])
         raise ValueError(f"tet {e} {tets[e].tolist()} is inverted (volume {volume[e]:.3g} m³ < 0;"
                          f" {int(inverted.sum())} such)")
+    for what, keys, owner in (("repeats", np.sort(tets, axis=1), np.arange(len(tets))),
+                              ("overlaps", *_oriented_faces(tets))):
+        _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+        again = np.flatnonzero(first[inverse.ravel()] != np.arange(len(keys)))
+        if again.size:
+            j, i = owner[again[0]], owner[first[inverse.ravel()[again[0]]]]
+            raise ValueError(f"tet {j} {tets[j].tolist()} {what} tet {i} {tets[i].tolist()}"
+                             + ("" if what == "repeats" else " (on the same side of their face "
+                                f"{keys[again[0]].tolist()})"))
+
+
+def _oriented_faces(tets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each tet's outward faces, rotated to start at their least vertex (orientation kept), and
+    the tet of each, shapes [4 tet_count, 3] and [4 tet_count]."""
+    faces = np.concatenate([tets[:, list(f)] for f in FACE_OF_CORNER])
+    shift = np.argmin(faces, axis=1)[:, None] + np.arange(3)
+    return (np.take_along_axis(faces, shift % 3, axis=1),
+            np.tile(np.arange(len(tets)), len(FACE_OF_CORNER)))
 
 
 def build_tet_mesh(vertices, tets, sides: dict[str, np.ndarray] | None = None) -> TetMesh:

@@ -64,6 +64,9 @@ def build(scene, device):
     solver = SOLVERS[scene.method](model)
     dt = scene.time.dt
     if dt is None:
+        if model.fixed_mask.all():
+            raise SceneError("'auto' needs a free vertex to set the step (every vertex is "
+                             "fixed)", scene.source, "time.dt", "auto")
         dt = scene.safety * model.critical_dt(scene.method)
     return model, solver, dt
 
