@@ -3,13 +3,14 @@ graph capture included, with capture in chunks of ``CAPTURE_CHUNK`` steps (``chu
 now) and, for comparison, one graph of the whole frame (``whole``, the code before).
 
 Scene: ``cantilever_gravity`` 14×4 cells (112 triangles), float32, dt = 1e-5 s (the benchmark
-beam, ``harness.benchmark_scene``). The kernels are compiled and loaded once before any timing, so
-the times are those of a process whose kernels are in Warp's cache. Per policy and output_every,
-each repeat builds a fresh ``Simulation`` (``build``), times its first frame (``first``: capture
-and replay) and its second (``next``: replay only); ``capture`` = first − next. Medians of the
-repeats ([s]); ``whole`` runs once at output_every ≥ 1000 (seconds per call). ``captured`` counts
-the solver steps made from Python (``tests/test_capture.py``). Every row names the device, Warp
-version, commit and date.
+beam, ``harness.benchmark_scene``), stepped by launches (graphs; ``auto`` would step this small
+body block-resident on CUDA, which captures nothing). The kernels are compiled and loaded once
+before any timing, so the times are those of a process whose kernels are in Warp's cache. Per
+policy and output_every, each repeat builds a fresh ``Simulation`` (``build``), times its first
+frame (``first``: capture and replay) and its second (``next``: replay only); ``capture`` = first
+− next. Medians of the repeats ([s]); ``whole`` runs once at output_every ≥ 1000 (seconds per
+call). ``captured`` counts the solver steps made from Python (``tests/test_capture.py``). Every
+row names the device, Warp version, commit and date.
 """
 
 import statistics
@@ -30,7 +31,7 @@ def measure(device, every: int, chunk: int) -> dict:
     simulation.CAPTURE_CHUNK = chunk
     scene = harness.benchmark_scene(14, 4, "float32", 1e-5, f"time.output_every={every}")
     t0 = time.perf_counter()
-    sim = Simulation(scene, device)
+    sim = Simulation(scene, device, stepping="launches")  # auto: resident on CUDA, no capture
     wp.synchronize_device(device)
     t1 = time.perf_counter()
     calls = [0]
