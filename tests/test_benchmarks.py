@@ -15,7 +15,8 @@ BENCH = ROOT / "benchmarks"
 sys.path.insert(0, str(BENCH))
 import harness  # noqa: E402
 
-SCRIPTS = sorted(BENCH.glob("*.py")) + sorted((BENCH / "validation").glob("*.py"))
+SCRIPTS = sorted(p for folder in (BENCH, BENCH / "validation", BENCH / "validation" / "reference")
+                 for p in folder.glob("*.py"))
 OWN_WRITERS = {"csv", "platform", "datetime"}  # what only the harness may import
 HEADER_KEYS = {"device", "device_name", "cpu", "cores", "warp", "numpy", "python", "commit",
                "date"}
@@ -164,11 +165,13 @@ def test_gpu_driver_records_a_hang_and_a_failure_and_goes_on(tmp_path):
 
 def _results_files():
     return sorted(p for p in list((BENCH / "results").rglob("*.csv")) + list(
-        (ROOT / "docs").glob("*.csv")) + list((ROOT / "docs").glob("*.json")))
+        (BENCH / "validation").rglob("*.csv")) + list((ROOT / "docs").glob("*.csv")) + list(
+        (ROOT / "docs").glob("*.json")))
 
 
 def test_every_results_file_names_its_machine_warp_commit_and_date():
-    """Each CSV/JSON of results (benchmarks/results/, docs/) carries the harness header."""
+    """Each CSV/JSON of results (benchmarks/results/, benchmarks/validation/ with the stored P2
+    reference series, docs/) carries the harness header."""
     missing = []
     for path in _results_files():
         if path.suffix == ".json":
