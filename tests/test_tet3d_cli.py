@@ -421,3 +421,21 @@ def test_usd_color_paints_the_surface_with_the_field_of_the_tet_under_each_face(
     name = {"energy": "energy_density"}.get(field, field)
     tets = np.asarray(vtu.cell_data[name][0], dtype=np.float32)
     assert len(painted) == faces and np.isin(painted, tets).all() and np.ptp(painted) > 0
+
+
+def test_a_3d_frame_evaluates_its_element_fields_once(tmp_path, monkeypatch):
+    """Energies, the USD colours and the ParaView series of a frame share one ``element_fields``
+    launch (it ran twice a frame: once for the energies, once for the outputs)."""
+    from warp_fvm import OutputOptions, run_scene3d
+    from warp_fvm.core.model3d import TetModel
+
+    calls = []
+    original = TetModel.element_fields
+    monkeypatch.setattr(TetModel, "element_fields",
+                        lambda self, x: calls.append(1) or original(self, x))
+    scene = load_scene("cantilever_3d", ["time.duration=0.02", "time.output_every=10"])
+    result = run_scene3d(scene, "cpu", tmp_path / "o",
+                         outputs=OutputOptions(usd=False, vtk=True, plot=False))
+    frames = len((tmp_path / "o" / "series.csv").read_text().splitlines()) - 1
+    assert result.failure is None and frames >= 3 and len(list((tmp_path / "o").rglob("*.vtu")))
+    assert len(calls) == frames

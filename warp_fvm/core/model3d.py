@@ -155,17 +155,18 @@ class TetModel(ModelBase):
                   inputs=[self.elements, x, sigma], device=self.device)
         return sigma.numpy()
 
-    def elastic_energy(self, x) -> tuple[float, float]:
-        """(Σ_e V_e Ψ(F_e) [J], min_e det F_e) at positions x (device array or numpy)."""
-        psi, det = self.element_fields(x)
+    def elastic_energy(self, x, *, fields=None) -> tuple[float, float]:
+        """(Σ_e V_e Ψ(F_e) [J], min_e det F_e) at positions x (device array or numpy), or from
+        their ``element_fields`` when given."""
+        psi, det = self.element_fields(x) if fields is None else fields
         return hostmath.dot(self.geometry.tet_volume, psi), float(det.min())
 
-    def energies(self, state: State) -> dict[str, float]:
+    def energies(self, state: State, *, fields=None) -> dict[str, float]:
         """kinetic, elastic, gravity, work [J], total = kinetic + elastic + gravity − work, and
-        min_det_f of a state (module docstring)."""
+        min_det_f of a state (module docstring); ``fields``: its ``element_fields``, if at hand."""
         x = state.x.numpy().astype(np.float64)
         v = state.v.numpy().astype(np.float64)
-        elastic, min_det = self.elastic_energy(state.x)
+        elastic, min_det = self.elastic_energy(state.x, fields=fields)
         kinetic = 0.5 * float(np.sum(self.mass[:, None] * v * v))
         gravity = 0.0
         if self.gravity is not None:

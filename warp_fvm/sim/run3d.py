@@ -214,14 +214,14 @@ def _loop(scene, run, steps, out, outputs, result, on_frame, should_stop):
 
     def record(step: int, frame_index: int) -> Frame:
         s0 = run.state
-        x = s0.x.numpy()
-        frame = _frame(model, s0, x, step, dt, probes)
+        x, psi_det = s0.x.numpy(), model.element_fields(s0.x)  # one launch for all below
+        frame = _frame(model, s0, x, step, dt, probes, psi_det)
         result.frame, result.steps = frame, step
         series.write(frame)
         if writer is None and vtk is None:
             return frame
         v = s0.v.numpy()
-        fields = dict(zip(("energy", "det_f"), model.element_fields(s0.x)))
+        fields = dict(zip(("energy", "det_f"), psi_det))
         if vtk is not None or outputs.usd_color == "von_mises":
             fields["stress"] = model.element_stress(s0.x)
             fields["von_mises"] = von_mises(fields["stress"])
@@ -295,11 +295,12 @@ def _loop(scene, run, steps, out, outputs, result, on_frame, should_stop):
             result.output_error = exc
 
 
-def _frame(model, state, x: np.ndarray, step: int, dt: float, probes: list[int]) -> Frame:
-    """The diagnostics of a state (positions ``x`` [n, 3] m, its host copy) as a 2D ``Frame``:
-    the first probe vertex's u_x, u_y, then in ``probes`` its u_z and u_x, u_y, u_z of each other
-    probe vertex [m]."""
-    e = model.energies(state)
+def _frame(model, state, x: np.ndarray, step: int, dt: float, probes: list[int],
+           fields) -> Frame:
+    """The diagnostics of a state (positions ``x`` [n, 3] m, its host copy; ``fields``: its
+    ``element_fields``) as a 2D ``Frame``: the first probe vertex's u_x, u_y, then in ``probes``
+    its u_z and u_x, u_y, u_z of each other probe vertex [m]."""
+    e = model.energies(state, fields=fields)
     u = (x[probes] - model.rest[probes]).astype(float)
     return Frame(step, step * dt, e["kinetic"], e["elastic"], e["gravity"], e["work"],
                  e["total"], e["min_det_f"], float(u[0, 0]), float(u[0, 1]),
