@@ -63,8 +63,8 @@ def test_stored_reference_converges_in_space_and_time():
     the amplitude by 0.40 % then 0.095 % and the frequency by 0.23 % then 0.05 % (second order:
     each change at least 3 × smaller); halving Δt from 1 ms to 0.5 ms changes the amplitude by
     under 0.05 %, while the first-period frequency jitters by up to 0.15 % with Δt (higher
-    modes at the sampled minima, docs/validation.md §8); ``study.reference`` picks 140 × 8 at
-    1 ms."""
+    modes at the sampled minima, docs/validation.md §8); ``study.reference`` is 140 × 8 at
+    1 ms, and 280 × 16 confirms it."""
     a, b, c = (stored(nx, ny, 0.002) for nx, ny in ((35, 2), (70, 4), (140, 8)))
     for key in ("uy_amplitude", "frequency"):
         first, second = abs(b[key] / a[key] - 1.0), abs(c[key] / b[key] - 1.0)
@@ -76,6 +76,14 @@ def test_stored_reference_converges_in_space_and_time():
     assert (max(spread) - min(spread)) / min(spread) <= 1.5e-3
     ref = study.reference()
     assert (ref["nx"], ref["ny"], ref["dt"], ref["clamp"]) == (140, 8, 0.001, "arc")
+    # 280 × 16 at 1 ms: the reference's mesh error (+0.024 %, −0.015 %), second order in the
+    # amplitude (70 × 4 → 140 × 8 changed it by 0.095 %), well inside the ±0.1 % it is given
+    coarse, fine = stored(70, 4, 0.001), stored(280, 16, 0.001)
+    for key in ("uy_amplitude", "frequency"):
+        assert abs(fine[key] / ref[key] - 1.0) <= 3e-4
+    gain = abs(ref["uy_amplitude"] / coarse["uy_amplitude"] - 1.0) / abs(
+        fine["uy_amplitude"] / ref["uy_amplitude"] - 1.0)
+    assert 3.0 <= gain <= 5.0  # 2^p with p ≈ 2
     # The paper lies outside the reference's uncertainty: −0.52 % and −0.47 %.
     assert ref["uy_amplitude"] / csm3_problem.PAPER["uy_amplitude"] - 1.0 < -0.004
     assert ref["frequency"] / csm3_problem.PAPER["frequency"] - 1.0 < -0.003

@@ -6,7 +6,8 @@ against it and the paper on the same window, and the error-vs-wall-time chart.
 1. Reference convergence: every stored series ``csm3_p2_<nx>x<ny>_dt<dt>_<clamp>.csv`` of this
    folder (made by ``csm3_p2_newmark.py``) measured by ``peaks.swing``/``peaks.companion`` over
    the first whole period after release (the window of docs/validation.md §6) →
-   ``convergence.csv``; the finest arc-clamp series is the reference.
+   ``convergence.csv``; the 140 × 8, Δt = 1 ms series is the reference (``REFERENCE``; the
+   finer 280 × 16 one bounds its mesh error).
    The long series ``csm3_p2long_*.csv`` (10 s) measured period by period → ``periods.csv``.
 2. Ours: warp_fvm configurations (strain scheme × mesh × dt factor × precision, symplectic
    Euler, ``csm3_problem.run``: the same estimator, the same window) → ``against.csv``
@@ -35,6 +36,7 @@ import harness  # noqa: E402
 import peaks  # noqa: E402
 
 TARGET = 0.003  # amplitude and frequency within 0.3 % of the reference
+REFERENCE = "csm3_p2_140x8_dt0.001_arc.csv"  # the series the comparisons are against
 PAPER = csm3_problem.PAPER
 
 
@@ -67,10 +69,11 @@ def measure(t, ux, uy, periods: int = 1) -> dict:
 
 
 def reference() -> dict:
-    """The measured finest arc-clamp series (most cells, then smallest dt)."""
-    arc = [p for p in series_files() if describe(p)["clamp"] == "arc"]
-    best = max(arc, key=lambda p: (describe(p)["nx"], -describe(p)["dt"]))
-    return {"file": best.name, **describe(best), **measure(*load(best))}
+    """The measured ``REFERENCE`` series. The finer 280 × 16 series moves its amplitude by
+    +0.024 % and its frequency by −0.015 %, inside its ±0.1 % (docs/validation.md §9), so the
+    comparisons stay against 140 × 8 (the numbers of the consistent-mass and blend tables too)."""
+    path = HERE / REFERENCE
+    return {"file": path.name, **describe(path), **measure(*load(path))}
 
 
 def convergence_rows() -> list[dict]:
