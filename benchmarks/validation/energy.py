@@ -31,11 +31,16 @@ TABLE = harness.Table(  # the row keys, their console widths and formats
 WHAT = {"dt": "vs Δt (14 × 4)", "h": "vs h (Δt = 0.25 ms)", "both": "vs h with Δt ∝ h"}
 
 
-@functools.cache  # the figures reuse the study's runs
 def history(scene_name: str, dt: float, refine: int = 1, model: str = "stvk",
             duration: float = DURATION) -> np.ndarray:
     """A built-in scene in float64 on 14k × 4k cells (k = refine) every SAMPLE s: shape [frames, 7],
-    columns time [s], kinetic, elastic, gravity, external_work, total [J], min_det_f."""
+    columns time [s], kinetic, elastic, gravity, external_work, total [J], min_det_f; each run
+    once per process, however its arguments are spelt (the figures reuse the study's runs)."""
+    return _history(scene_name, dt, refine, model, duration)
+
+
+@functools.cache
+def _history(scene_name, dt, refine, model, duration) -> np.ndarray:
     scene = load_scene(scene_name, ['precision="float64"', f"time.dt={dt!r}",
                                     f"mesh.cells=[{14 * refine},{4 * refine}]",
                                     f'material.model="{model}"'])
@@ -79,7 +84,7 @@ def study(quick: bool = False):
 
 def plot_energies(scene_name: str, path: Path):
     """The energies of the 14 × 4 run at Δt = 1 ms, and the total of runs refined in h and Δt."""
-    h = history(scene_name, 1e-3, 1, "stvk")
+    h = history(scene_name, 1e-3)
     t = h[:, 0]
     fig, axes = harness.figure(1, 2, figsize=(12, 4.2), gridspec_kw={"width_ratios": [3, 2]})
     for col, label, color in ((1, "kinetic", "C0"), (2, "elastic", "C1"), (3, "gravity", "C2"),
@@ -89,7 +94,7 @@ def plot_energies(scene_name: str, path: Path):
     running = np.cumsum(h[:, 5]) / np.arange(1, len(t) + 1)
     axes[0].plot(t, running, color="orange", lw=1.5, label="running mean of total")
     for k, color in ((1, "k"), (2, "C3"), (4, "C0")):  # the seed's Fig. 18: the band shrinks
-        hk = history(scene_name, 1e-3 / k, k, "stvk")
+        hk = history(scene_name, 1e-3 / k, k)
         axes[1].plot(hk[:, 0], hk[:, 5] - hk[0, 5], color=color, lw=0.9,
                      label=f"{14 * k} × {4 * k} cells, Δt = {1 / k:g} ms, min det F "
                            f"{hk[:, 6].min():.2f}")

@@ -176,13 +176,15 @@ def cmd_run(args) -> int:
     if args.usd_color not in ("none", *FIELDS):
         raise SceneError(f"unknown field (choose none, {', '.join(FIELDS)})", "--usd-color",
                          None, args.usd_color)
-    for flag, value, idle in (  # an output option whose output is off would do nothing
-            ("--vtk-compress", args.vtk_compress, args.vtk_compress != "none" and not args.vtk),
-            ("--usd-color", args.usd_color, args.usd_color != "none" and args.no_usd),
-            ("--usd-thickness", args.usd_thickness, args.usd_thickness != 0.0 and args.no_usd)):
+    for flag, value, idle, hint in (  # an output option whose output is off would do nothing
+            ("--vtk-compress", args.vtk_compress, args.vtk_compress != "none" and not args.vtk,
+             "add --vtk"),
+            ("--usd-color", args.usd_color, args.usd_color != "none" and args.no_usd,
+             "drop --no-usd"),
+            ("--usd-thickness", args.usd_thickness, args.usd_thickness != 0.0 and args.no_usd,
+             "drop --no-usd")):
         if idle:
-            raise SceneError("does nothing without its output (" + (
-                "add --vtk)" if flag == "--vtk-compress" else "drop --no-usd)"), flag, None, value)
+            raise SceneError(f"does nothing without its output ({hint})", flag, None, value)
     if args.usd_fps is not None and not (0.0 < args.usd_fps < float("inf")):
         raise SceneError("must be a finite number > 0 [frames per simulated second]",
                          "--usd-fps", None, args.usd_fps)

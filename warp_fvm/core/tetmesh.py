@@ -88,10 +88,16 @@ def boundary_faces(tets: np.ndarray) -> np.ndarray:
     return boundary_faces_and_owners(tets)[0]
 
 
+def outward_faces(tets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every tet's four outward faces (``FACE_OF_CORNER``) and the tet of each, shapes
+    [4 tet_count, 3] and [4 tet_count]."""
+    return (np.concatenate([tets[:, list(f)] for f in FACE_OF_CORNER]),
+            np.tile(np.arange(len(tets)), len(FACE_OF_CORNER)))
+
+
 def boundary_faces_and_owners(tets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(``boundary_faces``, the tet owning each face [k])."""
-    faces = np.concatenate([tets[:, list(f)] for f in FACE_OF_CORNER])
-    owner = np.tile(np.arange(len(tets)), len(FACE_OF_CORNER))
+    faces, owner = outward_faces(tets)
     keys = np.sort(faces, axis=1)
     _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
     if counts.size and counts.max() > 2:
@@ -143,12 +149,10 @@ def check_tets(vertices: np.ndarray, tets: np.ndarray) -> None:
 
 
 def _oriented_faces(tets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Each tet's outward faces, rotated to start at their least vertex (orientation kept), and
-    the tet of each, shapes [4 tet_count, 3] and [4 tet_count]."""
-    faces = np.concatenate([tets[:, list(f)] for f in FACE_OF_CORNER])
+    """``outward_faces``, each rotated to start at its least vertex (orientation kept)."""
+    faces, owner = outward_faces(tets)
     shift = np.argmin(faces, axis=1)[:, None] + np.arange(3)
-    return (np.take_along_axis(faces, shift % 3, axis=1),
-            np.tile(np.arange(len(tets)), len(FACE_OF_CORNER)))
+    return np.take_along_axis(faces, shift % 3, axis=1), owner
 
 
 def build_tet_mesh(vertices, tets, sides: dict[str, np.ndarray] | None = None) -> TetMesh:

@@ -60,6 +60,12 @@ def prepare(scene: Scene, device=None, *, deterministic: bool = False):
     return scene, model
 
 
+def no_free_vertex(source) -> SceneError:
+    """The error of ``time.dt = "auto"`` on a body whose every vertex is fixed (2D and 3D)."""
+    return SceneError("'auto' needs a free vertex to set the step (every vertex is fixed)",
+                      source, "time.dt", "auto")
+
+
 def resolve(scene: Scene, model=None) -> Scene:
     """The scene with ``time.dt = "auto"`` replaced by safety × the predicted critical step
     of the scene's explicit method, ``model.critical_dt`` (unchanged if dt was given;
@@ -82,8 +88,7 @@ def resolve(scene: Scene, model=None) -> Scene:
         scene = replace(scene, damping=2.0 * omega, damping_auto=False)
     if scene.time.dt is not None:
         return scene
-    every_vertex_fixed = SceneError("'auto' needs a free vertex to set the step (every vertex "
-                                    "is fixed)", scene.source, "time.dt", "auto")
+    every_vertex_fixed = no_free_vertex(scene.source)
     if model.fixed_mask.all():
         raise every_vertex_fixed
     dt = scene.integrator.safety * model.critical_dt(scene.integrator.method)

@@ -261,6 +261,8 @@ def _run_on_cluster(plan, farm, device, retries, window, should_stop, on_progres
         done_queue.add(future)
 
     def rescue():  # a retry bound to workers that have all left since: any worker may run it
+        if not any(allowed for *_, allowed in inflight.values()):
+            return  # (no scheduler round trip in the common case)
         live = set(farm.workers())
         for future, (batch, attempt, allowed) in list(inflight.items()):
             if allowed and not allowed & live:

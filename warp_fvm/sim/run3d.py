@@ -42,6 +42,7 @@ from ..core.probes import nearest_vertex
 from ..core.tetmesh import boundary_faces_and_owners
 from ..errors import OutputError, SceneError, SimulationFailure
 from ..io import layout
+from ..io.scene_build import no_free_vertex
 from ..solvers import SOLVERS
 from .checks import FailureDetector
 from .simulation import Stepper
@@ -65,8 +66,7 @@ def build(scene, device):
     dt = scene.time.dt
     if dt is None:
         if model.fixed_mask.all():
-            raise SceneError("'auto' needs a free vertex to set the step (every vertex is "
-                             "fixed)", scene.source, "time.dt", "auto")
+            raise no_free_vertex(scene.source)
         dt = scene.safety * model.critical_dt(scene.method)
     return model, solver, dt
 

@@ -69,9 +69,9 @@ def measure(t, ux, uy, periods: int = 1) -> dict:
 
 
 def reference() -> dict:
-    """The measured ``REFERENCE`` series. The finer 280 × 16 series moves its amplitude by
-    +0.024 % and its frequency by −0.015 %, inside its ±0.1 % (docs/validation.md §9), so the
-    comparisons stay against 140 × 8 (the numbers of the consistent-mass and blend tables too)."""
+    """The measured ``REFERENCE`` series. The finer 280 × 16 series (``convergence.csv``) moves
+    it by far less than its ±0.1 % (docs/validation.md §9), so the comparisons stay against
+    140 × 8 (the numbers of the consistent-mass and blend tables too)."""
     path = HERE / REFERENCE
     return {"file": path.name, **describe(path), **measure(*load(path))}
 
